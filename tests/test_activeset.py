@@ -27,7 +27,9 @@ from walkqp.activeset import (
     find_feasible_point,
     kkt_residuals,
     solve_active_set,
+    solve_equality,
     solve_qp,
+    solve_working_set,
 )
 
 KKT_TOL = 1e-9
@@ -726,3 +728,70 @@ def test_singular_factor_is_never_optimal(tiny):
 def test_unknown_option_is_rejected():
     with pytest.raises(TypeError, match="unknown option"):
         solve_qp(np.eye(2), np.zeros(2), max_iters=3)
+
+
+# ---------------------------------------------------------------------------
+# the first subproblem on a guess (solve_equality, solve_working_set)
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("me", [0, 3])
+def test_solve_equality_is_the_kkt_solution(me):
+    """x, lambda of the Schur-complement solve agree with the full KKT system solved by LAPACK."""
+    P, q, G, h, A, b, xf = random_qp(11, 20, 40, me)
+    rows = np.array([1, 4, 9, 17], dtype=np.intp)
+    C = G[rows] if A is None else np.vstack([A, G[rows]])
+    d = h[rows] if A is None else np.concatenate([b, h[rows]])
+    k = C.shape[0]
+    K = np.block([[P, C.T], [C, np.zeros((k, k))]])
+    sol = np.linalg.solve(K, np.concatenate([-q, d]))
+    x, lam = solve_equality(q, G, h, A, b, rows, np.linalg.inv(P))
+    np.testing.assert_allclose(x, sol[:20], atol=1e-9)
+    np.testing.assert_allclose(lam, sol[20:], atol=1e-8)
+    # a repeated row: the Schur complement is singular
+    assert solve_equality(q, G, h, A, b, np.array([1, 1], dtype=np.intp), np.linalg.inv(P)) is None
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("me", [0, 2])
+def test_solve_working_set_accepts_the_optimal_active_set_and_nothing_else(seed, me):
+    """With W = the active set it returns the optimum in one iteration; with one row more or less, None."""
+    P, q, G, h, A, b, xf = random_qp(seed, 15, 40, me)
+    ref = solve_active_set(P, q, G, h, A, b, x0=xf)
+    assert ref.status == "optimal"
+    act = np.sort(ref.working_set)
+    assert act.size >= 1
+    Hinv = np.linalg.inv(P)
+    res = solve_working_set(q, G, h, A, b, working_set=act, hess_inv=Hinv)
+    assert res is not None and res.status == "optimal"
+    assert (res.iterations, res.added, res.removed) == (1, 0, 0)
+    np.testing.assert_allclose(res.x, ref.x, atol=1e-9)
+    np.testing.assert_allclose(res.z, ref.z, atol=1e-8)
+    assert abs(res.objective - objective(P, q, res.x)) <= 1e-9 * max(1.0, abs(res.objective))
+    assert max(kkt_residuals(P, q, G, h, A, b, res.x, res.y, res.z)) < KKT_TOL
+    # a row missing (its multiplier is > 0): x_W violates it, or the rest is not optimal
+    strong = act[np.argmax(ref.z[act])]
+    assert solve_working_set(q, G, h, A, b, working_set=act[act != strong], hess_inv=Hinv) is None
+    # an inactive row forced to hold: its multiplier is negative or another row is violated
+    inactive = int(np.argmax(h - G @ ref.x))
+    more = np.sort(np.append(act, inactive))
+    assert solve_working_set(q, G, h, A, b, working_set=more, hess_inv=Hinv) is None
+
+
+def test_solve_working_set_bad_input():
+    P, q, G, h, A, b, xf = random_qp(3, 10, 20, 0)
+    Hinv = np.linalg.inv(P)
+    with pytest.raises(ValueError, match="out of range"):
+        solve_working_set(q, G, h, working_set=[20], hess_inv=Hinv)
+    with pytest.raises(ValueError, match="out of range"):
+        solve_working_set(q, G, h, working_set=[-1], hess_inv=Hinv)
+    assert solve_working_set(q, G, h, working_set=[2, 2], hess_inv=Hinv) is None  # dependent
+    q_nan = q.copy()
+    q_nan[0] = np.nan
+    assert solve_working_set(q_nan, G, h, working_set=[], hess_inv=Hinv) is None
+    # no rows: the unconstrained minimiser when it is feasible, else None
+    xu = -np.linalg.solve(P, q)
+    far = G @ xu + 1.0
+    r = solve_working_set(q, G, far, working_set=[], hess_inv=Hinv)
+    assert r is not None and np.allclose(r.x, xu) and not r.z.any()
+    assert solve_working_set(q, G, G @ xu - 1.0, working_set=[], hess_inv=Hinv) is None
