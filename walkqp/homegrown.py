@@ -1,4 +1,4 @@
-"""The home-grown solver as a benchmark backend: ``walkqp`` with three variants.
+"""The home-grown solver as a benchmark backend: ``walkqp`` with four variants.
 
 - ``cold``: W0 empty, U0 from the polygon midpoints (eq. 14 with no guess);
 - ``guess``: the paper's hot start, W0 = the guess of Section III-C slid from
@@ -11,11 +11,19 @@
   equality-constrained solve on the true active set with the precomputed
   inverse Hessian, ``x = xu - H^-1 C' (C H^-1 C')^-1 (C xu - d)`` with
   ``xu = -H^-1 g`` (what solving (12) s.t. (13) costs once the active set is
-  known, Section III-C).
+  known, Section III-C).  It is :func:`walkqp.activeset.solve_equality`, the
+  very kernel the other variants' first iteration runs, so the ratio
+  oracle / floor measures what the method adds to it (checking all rows and
+  the multipliers), not a difference of implementation.
 
-Every variant reuses the Cholesky factor of the Hessian precomputed once per
-sampling sequence (``qp.precomputed.chol``).  The timed region covers what an
-on-line controller would run: the guess, the initial point and the solve.
+Every variant reuses what is precomputed once per sampling sequence
+(``qp.precomputed``: the Cholesky factor L of the Hessian, L^-1 and H^-1).
+The timed region covers what an on-line controller would run: the guess, the
+first subproblem on it and, only when that is not already optimal, the
+feasible point and the rest of the primal method.  The first step from any
+feasible point on the guessed rows goes to the same subproblem solution, so
+when that solution is optimal (feasible, multipliers >= 0) the point would
+change nothing and is not built (:func:`walkqp.activeset.solve_working_set`).
 If the initial point is infeasible (it cannot be for a well-formed window,
 but a caller may pass anything) or the solver refuses it, the variant falls
 back to a cold start and says so in the outcome's ``reason``.
@@ -28,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from walkqp.activeset import solve_active_set
+from walkqp.activeset import solve_active_set, solve_equality, solve_working_set
 from walkqp.backends import SolveOutcome
 from walkqp.closedloop import quadprog_solver
 from walkqp.hotstart import feasible_point, guess_active_set
@@ -61,6 +69,8 @@ class HomegrownAdapter:
         self.max_iter = int(opts.pop("max_iter", 1000))
         self.time_limit = opts.pop("time_limit", None)
         self.options = opts
+        self._feas_tol = float(opts.get("feas_tol", 1e-9))
+        self._dual_tol = float(opts.get("dual_tol", 1e-10))
         self._oracle: dict[int, np.ndarray] = {}
 
     def reset(self) -> None:
@@ -71,25 +81,21 @@ class HomegrownAdapter:
         if key not in self._oracle:
             ref = quadprog_solver(qp)
             self._oracle.clear()
-            self._oracle[key] = ref.active if ref.active is not None else np.zeros(0, int)
+            act = ref.active if ref.active is not None else ()
+            self._oracle[key] = np.unique(np.asarray(act, dtype=np.intp))
         return self._oracle[key]
 
     def _floor(self, qp: WindowQP) -> SolveOutcome:
         """The bare equality-constrained solve on the true active set (eq. 13)."""
         wall0 = time.perf_counter_ns()
         act = self._oracle_set(qp)
-        C = qp.G[act] if qp.A is None else np.vstack([qp.A, qp.G[act]])
-        d = qp.h[act] if qp.A is None else np.concatenate([qp.b, qp.h[act]])
         Hinv = qp.precomputed.Hinv
         t0 = time.perf_counter_ns()
-        xu = -(Hinv @ qp.q)
-        HC = Hinv @ C.T
-        lam = np.linalg.solve(C @ HC, C @ xu - d)
-        x = xu - HC @ lam
-        t1 = time.perf_counter_ns()
+        x, lam = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, act, Hinv)
         p = qp.n_eq
         z = np.zeros(qp.n_ineq)
         z[act] = lam[p:]
+        t1 = time.perf_counter_ns()
         return SolveOutcome(
             x=x, y=lam[:p] if p else None, z=z, status="optimal", found=True,
             solve_s=(t1 - t0) * 1e-9, build_s=None, wall_s=(time.perf_counter_ns() - wall0) * 1e-9,
@@ -120,8 +126,16 @@ class HomegrownAdapter:
             rows = oracle
         else:
             rows = np.zeros(0, dtype=int)
-        x0, kept = feasible_point(qp, rows, geo)
-        res = self._run(qp, x0, kept)
+        kept = rows
+        # the first subproblem on the guess: when it is optimal the feasible point
+        # (III-D) would change nothing (see :func:`solve_working_set`) and is not built
+        res = solve_working_set(
+            qp.q, qp.G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=qp.precomputed.Hinv,
+            feas_tol=self._feas_tol, dual_tol=self._dual_tol,
+        )  # fmt: skip
+        if res is None:
+            x0, kept = feasible_point(qp, rows, geo)
+            res = self._run(qp, x0, kept)
         if res.status == "infeasible_start" and len(kept):
             note = "fallback: the guessed initial point was infeasible, cold start"
             x0, kept = feasible_point(qp, np.zeros(0, dtype=int), geo)
