@@ -139,3 +139,32 @@ def test_floor_variant_is_the_equality_solve_on_the_true_active_set(rollouts):
             w.qp.P, w.qp.q, w.qp.G, w.qp.h, w.qp.A, w.qp.b, out.x, out.y, out.z
         )
         assert max(rp, rd, rc) < 1e-9
+
+
+@pytest.mark.parametrize("name", ["nominal", "perturbed", "variable", "fast"])
+def test_skipping_the_initial_point_changes_nothing(rollouts, name):
+    """When the first subproblem on the guess is optimal, the full method from U0 (III-D) ends the same.
+
+    The adapter does not build U0 then; from U0 on the kept guessed rows the primal
+    method must take one full step to the same x with no active-set change.
+    """
+    ro = rollouts(name)
+    outs = _sequence(ro, "guess")
+    prev, prev_qp = None, None
+    shortcut = 0
+    for w, out in zip(ro.windows, outs, strict=True):
+        if prev is not None and out.iterations == 1 and out.active_set_changes == 0:
+            qp = w.qp
+            g = guess_active_set(prev_qp, prev.working_set, qp, qp.geometry)
+            x0, kept = feasible_point(qp, g, qp.geometry)
+            full = solve_active_set(
+                None, qp.q, qp.G, qp.h, qp.A, qp.b, x0=x0, working_set=kept, chol=qp.chol
+            )
+            assert full.status == "optimal"
+            np.testing.assert_allclose(full.x, out.x, atol=1e-9)
+            if len(kept) == len(g):
+                assert (full.added, full.removed, full.iterations) == (0, 0, 1)
+                assert sorted(full.working_set.tolist()) == sorted(out.working_set.tolist())
+            shortcut += 1
+        prev, prev_qp = out, w.qp
+    assert shortcut >= len(ro.windows) // 2

@@ -39,6 +39,8 @@ triangular Pzu, ``(Pzu^-1)[j:, j:] = (Pzu[j:, j:])^-1``.
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 
 from walkqp.gait import GeometryTable, geometry_table
@@ -54,12 +56,12 @@ def _row_of(qp: WindowQP, k: int, polygon: int, edge: int) -> int | None:
     lay = qp.layout
     if (
         k < 0
-        or k >= lay.n_samples
-        or lay.sample_polygon[k] != polygon
-        or lay.rows_per_sample[k] <= edge
+        or k >= lay.intervals.shape[0]
+        or lay.sample_polygon.item(k) != polygon
+        or lay.rows_per_sample.item(k) <= edge
     ):
         return None
-    return int(lay.row_offsets[k]) + edge
+    return lay.row_offsets.item(k) + edge
 
 
 def _closest_edge(geo: GeometryTable, polygon: int, normal: np.ndarray) -> int:
@@ -99,17 +101,28 @@ def guess_active_set(
     Sorted, unique inequality row indices of ``new``.
     """
     pl, nl = prev.layout, new.layout
-    last_prev, last_new = pl.n_samples - 1, nl.n_samples - 1
+    last_prev, last_new = pl.intervals.shape[0] - 1, nl.intervals.shape[0] - 1
     new_span, prev_span = nl.polygon_span, pl.polygon_span
-    last_poly = int(nl.sample_polygon[last_new])
+    last_poly = nl.sample_polygon.item(last_new)
     last_double = nl.sample_phase[last_new] == "double"
-    rows_ws = [int(r) for r in working_set]
-    ks_ws = [int(pl.row_sample[r]) for r in rows_ws]
-    at_last = ks_ws.count(last_prev)
     times = nl.sample_times
+    # one gather per attribute, then plain Python over the few rows
+    ws = np.asarray(working_set, dtype=np.intp)
+    ks = pl.row_sample[ws]
+    tks = pl.sample_times[ks]
+    ks_ws = ks.tolist()
+    polys, edges, tk_ws = pl.row_polygon[ws].tolist(), pl.row_edge[ws].tolist(), tks.tolist()
+    at_last = ks_ws.count(last_prev)
+    t_left = new.t + _TOL_T
+    times_l: list[float] | None = None
+    # _row_of inlined for the loop (it runs for every row of the working set)
+    sp_item, rps_item, off_item = (
+        nl.sample_polygon.item,
+        nl.rows_per_sample.item,
+        nl.row_offsets.item,
+    )
     out: list[int] = []
-    for r, k in zip(rows_ws, ks_ws, strict=True):
-        poly, edge = int(pl.row_polygon[r]), int(pl.row_edge[r])
+    for k, poly, edge, tk in zip(ks_ws, polys, edges, tk_ws, strict=True):
         if k == last_prev and at_last == 1:
             # end-of-preview constraint: follows the end of the window
             if last_poly == poly:
@@ -126,27 +139,30 @@ def guess_active_set(
             if row is not None:
                 out.append(row)
             continue
-        tk = pl.sample_times[k]
-        if tk <= new.t + _TOL_T:
+        if tk <= t_left:
             continue  # the sample left the window
         # o1: the first (last) sample of a polygon stays the first (last) sample of
         # that polygon; any other sample goes to the sample closing the interval
-        # that holds t_k (the same time under constant sampling)
+        # that holds t_k
         mine, before = new_span.get(poly), prev_span[poly]
         if mine is not None and k == before[0] and (before[1] > before[0] or at_last > 1):
             kn = mine[0]
         elif mine is not None and k == before[1] and k != last_prev:
             kn = mine[1]
         else:
-            kn = int(np.searchsorted(times, tk - _TOL_T, side="left"))
-        row = _row_of(new, kn, poly, edge)
-        if row is not None:
-            out.append(row)
+            # the sample of the new window whose interval holds t_k (the same
+            # time under constant sampling)
+            if times_l is None:
+                times_l = times.tolist()
+            kn = bisect.bisect_left(times_l, tk - _TOL_T)
+        if 0 <= kn <= last_new and sp_item(kn) == poly and rps_item(kn) > edge:
+            out.append(off_item(kn) + edge)
+    if last_double:
+        return np.array(sorted(set(out)), dtype=np.intp)  # neither rule below applies
+    phases = nl.sample_phase
+    singles = [p for p, (k0, _) in new_span.items() if p != last_poly and phases[k0] != "double"]
     # o3: a new single support became visible at the end of the preview
-    singles = [
-        p for p in new_span if p != last_poly and nl.sample_phase[new_span[p][0]] != "double"
-    ]
-    if not last_double and last_poly not in prev_span and singles:
+    if last_poly not in prev_span and singles:
         before = singles[-1]
         d = geo.centre[last_poly] - geo.centre[before]
         s, c = geo.start[last_poly], geo.count[last_poly]
@@ -169,12 +185,12 @@ def guess_active_set(
             if row is not None and back != inner:
                 out = [r for r in out if r != row]
     # a single support ending exactly at the end of the preview: its outer side is active there
-    if not last_double and abs(geo.ends[last_poly] - times[last_new]) < 1e-9 and singles:
+    if singles and abs(geo.ends.item(last_poly) - times.item(last_new)) < 1e-9:
         d = geo.centre[last_poly] - geo.centre[singles[-1]]
         row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
         if row is not None:
             out.append(row)
-    return np.unique(np.asarray(out, dtype=int))
+    return np.array(sorted(set(out)), dtype=np.intp)
 
 
 def feasible_point(
