@@ -11,11 +11,16 @@ talks to it over a pipe:
   receives the ``repeats`` outcomes, each timed *inside* the worker (the
   adapter's own ``solve_s`` / ``build_s`` / ``wall_s``, no IPC included;
   ``info["ipc_wall_s"]`` holds the parent's round trip for the whole batch).
+  The repeats run back to back and their outcomes are sent after the last
+  one: a pipe write between two repeats wakes the parent, and the context
+  switch cost the next repeat about 20 us here (a 16 us solve measured 36 us),
+  which distorted exactly the fastest entries.
 * If the worker does not answer within ``time_limit * repeats + margin_s``
   seconds it is killed and the missing repeats are returned as
   ``status="timeout"`` outcomes; if it dies (segfault, ``os._exit``...) they
   are ``status="crash"`` with the exit code / signal in ``reason``.  Outcomes
-  received before the failure are kept.
+  received before the failure (earlier windows) are kept; the repeats of the
+  window that failed all become failures, since they travel together.
 * The next call starts a fresh worker: the persistent state (factorizations,
   working set) is lost, which the first outcome after the restart notes with
   ``info["worker_restarted"] = True`` and ``info["note"]``.
@@ -183,6 +188,7 @@ def _worker_main(
             qp = decode(qp_enc)
             prev_qp = decode(prev_enc)
             spent = 0.0
+            outs: list[SolveOutcome] = []
             for _ in range(repeats):
                 t0 = time.perf_counter_ns()
                 gc.disable()  # no collection inside the timed region
@@ -195,10 +201,12 @@ def _worker_main(
                 finally:
                     gc.enable()
                 out = sanitize_outcome(out)
-                conn.send(("outcome", out))
+                outs.append(out)
                 spent += out.solve_s if out.solve_s == out.solve_s else 0.0
                 if not out.found or spent > budget:
                     break  # the repeat budget: a slow or failing solve is not repeated
+            for out in outs:
+                conn.send(("outcome", out))
             conn.send(("done", None))
         elif kind == "commit":
             _, qp_enc, outcome = msg
