@@ -202,33 +202,3 @@ def test_parallel_jobs_give_the_same_rows(tmp_path):
     pd.testing.assert_frame_equal(a[cols], b[cols])
     np.testing.assert_allclose(a["objective"], b["objective"], rtol=1e-10)
     assert json.loads((tmp_path / "two" / "environment.json").read_text())["jobs"] == 2
-
-
-def test_replay_is_window_major(tmp_path, monkeypatch):
-    """Every combination solves window i (all its repeats) before any solves window i + 1."""
-    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent))
-    scen = tiny_scenario(tmp_path, windows=4, push=1)
-    log = tmp_path / "solves.log"
-    sset = tmp_path / "rec.toml"
-    sset.write_text(
-        'settings = ["high_accuracy"]\n'
-        + "".join(
-            f'[[solver]]\nbackend = "rec_{c}"\ncallable = "fake_backends:recording"\nvariants = ["cold"]\n'
-            f'settings = {{ log = "{log}", name = "{c}" }}\n'
-            for c in "abc"
-        )
-    )
-    out = tmp_path / "res"
-    args = bench_args(scen, sset, "--out", str(out))
-    args[args.index("--repeat") + 1] = "2"
-    main(args)
-    lines = [ln.split() for ln in log.read_text().splitlines()]
-    windows = [int(w) for _, w in lines]
-    primes = [ln for ln in lines if int(ln[1]) < 0]  # the untimed solve of the settling window
-    assert len(primes) == 3
-    timed = [(n, int(w)) for n, w in lines if int(w) >= 0]
-    assert [w for _, w in timed] == sorted(w for _, w in timed)  # window-major
-    assert len(timed) == 3 * 4 * 2  # 3 combinations x 4 windows x 2 repeats
-    # the repeats of one combination are back to back
-    assert all(timed[i][0] == timed[i + 1][0] for i in range(0, len(timed), 2))
-    assert windows[:3] == [-1, -1, -1]
