@@ -745,7 +745,8 @@ def test_solve_equality_is_the_kkt_solution(me):
     k = C.shape[0]
     K = np.block([[P, C.T], [C, np.zeros((k, k))]])
     sol = np.linalg.solve(K, np.concatenate([-q, d]))
-    x, lam = solve_equality(q, G, h, A, b, rows, np.linalg.inv(P))
+    x, lam, dd = solve_equality(q, G, h, A, b, rows, np.linalg.inv(P))
+    np.testing.assert_array_equal(dd, d)
     np.testing.assert_allclose(x, sol[:20], atol=1e-9)
     np.testing.assert_allclose(lam, sol[20:], atol=1e-8)
     # a repeated row: the Schur complement is singular

@@ -848,7 +848,7 @@ def solve_equality(
     b: np.ndarray | None,
     rows: np.ndarray,
     hess_inv: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray] | None:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     r"""One equality-constrained solve: ``min 1/2 x'Px + q'x  s.t.  C x = d``.
 
     C = [A; G_rows], d = [b; h_rows].  With P^{-1} given (precomputed, e.g.
@@ -871,8 +871,9 @@ def solve_equality(
 
     Returns
     -------
-    (x, lambda) with lambda = [y; z_rows] in qpsolvers' sign convention, or
-    None when S is not numerically positive definite (dependent rows).
+    (x, lambda, d) with lambda = [y; z_rows] in qpsolvers' sign convention
+    and d = [b; h_rows], or None when S is not numerically positive definite
+    (dependent rows).
     """
     n = q.shape[0]
     me = 0 if A is None else A.shape[0]
@@ -885,18 +886,19 @@ def solve_equality(
     else:
         d = h.take(rows)
     G.take(rows, axis=0, out=B[me + 1 :])
-    HB = B @ hess_inv  # [x_n; C P^{-1}] with x_n = P^{-1} q = -x_u
+    # ndarray.dot: the same BLAS call as @ with less overhead at these sizes
+    HB = B.dot(hess_inv)  # [x_n; C P^{-1}] with x_n = P^{-1} q = -x_u
     if not k:
-        return -HB[0], np.empty(0)
-    M = B[1:] @ HB.T  # [C x_n | S]
+        return -HB[0], np.empty(0), d
+    M = B[1:].dot(HB.T)  # [C x_n | S]
     t = M[:, 0] + d  # = -(C x_u - d)
     _, mu, info = _dposv(M[:, 1:], t)  # mu = -lambda
     if info != 0:
         return None
-    x = HB[1:].T @ mu
+    x = HB[1:].T.dot(mu)
     x -= HB[0]
     np.negative(mu, out=mu)
-    return x, mu
+    return x, mu, d
 
 
 def solve_working_set(
@@ -962,17 +964,18 @@ def solve_working_set(
     sol = solve_equality(q, G, h, A, b, W, hess_inv)
     if sol is None:
         return None
-    x, lam = sol
+    x, lam, d = sol
     if m:
-        g = G @ x
+        g = G.dot(x)
         g -= h
-        if not float(g.max()) <= feas_tol:
+        # argmax is the cheap reduction here (a NaN is its own first maximum)
+        if not g[g.argmax()] <= feas_tol:
             return None  # x_W infeasible (or not finite): a row blocks the first step
         if wl and not min(g.take(W).tolist()) >= -feas_tol:
             return None  # a working row does not hold: inaccurate solve
     elif not math.isfinite(float(x.sum())):
         return None
-    if me and not float(np.abs(A @ x - b).max()) <= feas_tol * max(1.0, float(np.abs(b).max())):
+    if me and not float(np.abs(A.dot(x) - b).max()) <= feas_tol * max(1.0, float(np.abs(b).max())):
         return None
     ll = lam.tolist()
     worst = -min(ll[me:]) if wl else 0.0  # most negative inequality multiplier, negated
@@ -985,20 +988,8 @@ def solve_working_set(
             np.maximum(lz, 0.0, out=lz)  # within dual_tol of 0
         z[W] = lz
     # 1/2 x'Px + q'x with P x = -q - C'lambda and C x = d
-    d_dot = _ddot(lam[me:], h.take(W)) if wl else 0.0
-    if me:
-        d_dot += _ddot(lam[:me], b)
-    return ActiveSetResult(
-        x=x,
-        y=lam[:me] if me else None,
-        z=z,
-        objective=0.5 * (_ddot(q, x) - d_dot),
-        status="optimal",
-        working_set=W,
-        iterations=1,
-        added=0,
-        removed=0,
-    )
+    obj = 0.5 * (_ddot(q, x) - _ddot(lam, d)) if len(ll) else 0.5 * _ddot(q, x)
+    return ActiveSetResult(x, lam[:me] if me else None, z, obj, "optimal", W, 1, 0, 0)
 
 
 def _remove_column(

@@ -91,7 +91,7 @@ class HomegrownAdapter:
         act = self._oracle_set(qp)
         Hinv = qp.precomputed.Hinv
         t0 = time.perf_counter_ns()
-        x, lam = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, act, Hinv)
+        x, lam, _ = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, act, Hinv)
         p = qp.n_eq
         z = np.zeros(qp.n_ineq)
         z[act] = lam[p:]
