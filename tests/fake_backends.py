@@ -53,3 +53,22 @@ def nan(variant, settings):
 
 def hanging(variant, settings):
     return _Fake(variant, settings, "hang")
+
+
+class _Recorder(_Fake):
+    """Solves nothing; appends ``<name>/<profile> <window>`` to a log file at every solve."""
+
+    def __init__(self, variant, settings):
+        super().__init__(variant, settings, "record")
+        self.log, self.name = settings["log"], settings["name"]
+
+    def solve(self, qp, previous, previous_qp):
+        with open(self.log, "a") as fh:
+            fh.write(f"{self.name}/{self.settings_profile} {qp.index}\n")
+        out = super().solve(qp, previous, previous_qp)
+        out.x = np.zeros(qp.n_vars)
+        return out
+
+
+def recording(variant, settings):
+    return _Recorder(variant, settings)

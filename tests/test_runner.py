@@ -202,3 +202,37 @@ def test_parallel_jobs_give_the_same_rows(tmp_path):
     pd.testing.assert_frame_equal(a[cols], b[cols])
     np.testing.assert_allclose(a["objective"], b["objective"], rtol=1e-10)
     assert json.loads((tmp_path / "two" / "environment.json").read_text())["jobs"] == 2
+
+
+def test_replay_is_window_major_within_a_backend(tmp_path, monkeypatch):
+    """A backend's combinations solve window i (all repeats) before any solves i + 1; backends in turn."""
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent))
+    scen = tiny_scenario(tmp_path, windows=4, push=1)
+    log = tmp_path / "solves.log"
+    sset = tmp_path / "rec.toml"
+    sset.write_text(
+        'settings = ["high_accuracy", "default"]\n'
+        + "".join(
+            f'[[solver]]\nbackend = "rec_{c}"\ncallable = "fake_backends:recording"\nvariants = ["cold"]\n'
+            f'settings = {{ log = "{log}", name = "{c}" }}\n'
+            for c in "ab"
+        )
+    )
+    args = bench_args(scen, sset, "--out", str(tmp_path / "res"))
+    args[args.index("--repeat") + 1] = "2"
+    main(args)
+    lines = [(n, int(w)) for n, w in (ln.split() for ln in log.read_text().splitlines())]
+    names = [n for n, _ in lines]
+    # backends one after another: every rec_a solve precedes every rec_b solve
+    assert max(i for i, n in enumerate(names) if n.startswith("a/")) < min(
+        i for i, n in enumerate(names) if n.startswith("b/")
+    )
+    for c in "ab":
+        mine = [(n, w) for n, w in lines if n.startswith(c + "/")]
+        assert [w for _, w in mine[:2]] == [-1, -1]  # the untimed solve of the settling window
+        timed = mine[2:]
+        assert len(timed) == 2 * 4 * 2  # 2 profiles x 4 windows x 2 repeats
+        assert [w for _, w in timed] == sorted(w for _, w in timed)  # window-major
+        assert {n for n, _ in timed} == {f"{c}/high_accuracy", f"{c}/default"}
+        # the repeats of one combination are back to back
+        assert all(timed[i][0] == timed[i + 1][0] for i in range(0, len(timed), 2))

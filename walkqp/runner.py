@@ -2,7 +2,9 @@
 
 Replay mode (default): the reference rollout's windows (quadprog, exact) are
 fed, identical and in window order, to every (backend, variant, settings)
-combination, so warm and hot starts see a real MPC sequence.  Each window is
+combination, so warm and hot starts see a real MPC sequence.  The variants
+and settings of one backend go through the windows together (window-major),
+so their times are taken side by side; backends one after another.  Each window is
 solved ``repeat`` times with the same starting state (adapters are repeatable,
 see :mod:`walkqp.backends`); the rows keep the median and the minimum.  A
 repeat budget (10 ms of solve time per window by default) stops repeating a
@@ -575,9 +577,17 @@ def replay(
 ) -> None:
     """Feed the reference windows to every combination (replay mode).
 
-    With ``cfg.jobs`` > 1, that many combinations run at once, each in its own
-    worker process (the home-grown solver too, so every entry is timed under the
-    same conditions); rows are journaled as they come.
+    Combinations are grouped by backend.  Within a group (a backend's
+    variants and settings profiles) the order is window-major: every member
+    solves window i (its repeats back to back) before any solves window
+    i + 1, each with its own warm/hot chain, so the times of a backend's
+    variants are taken side by side: on a shared machine whose speed drifts
+    over seconds, guess / oracle / floor or hot / cold are paired per window.
+    Groups run one after another, or ``cfg.jobs`` at a time, each member in
+    its own worker process (the home-grown solver too when ``jobs`` > 1, so
+    every entry is timed under the same conditions); a worker waits for at
+    most its few siblings between two windows, so it keeps its steady state.
+    Rows are journaled as they come.
     """
     records = [w for w in ro.windows if w.x is not None]
     if cfg.windows is not None:
@@ -586,77 +596,110 @@ def replay(
     bar = _progress(len(records) * len(combos), sc.name, cfg.progress)
     lock = threading.Lock()
 
-    def tick() -> None:
+    def add(row: dict[str, Any]) -> None:
+        with lock:
+            journal.add(row)
+            if bar is not None:
+                bar.update(1)
+
+    def skip() -> None:
         if bar is not None:
             with lock:
                 bar.update(1)
 
-    def add(row: dict[str, Any]) -> None:
-        with lock:
-            journal.add(row)
+    groups: dict[str, list[Combination]] = {}
+    for c in combos:
+        groups.setdefault(c.backend, []).append(c)
+    before = _window_before(ro, records[0].qp.index) if records else None
 
-    def run(combo: Combination) -> None:
-        _replay_one(sc, ro, records, combo, cfg, journal.done, add, tick)
+    def run(group: list[Combination]) -> None:
+        chains: list[_Chain] = []
+        try:
+            for combo in group:
+                chains.append(_Chain(ro, combo, cfg, sc.name, journal.done, add, skip))
+            for ch in chains:
+                ch.prime(before)
+            for w in records:
+                for ch in chains:
+                    ch.step(w)
+        finally:
+            for ch in chains:
+                ch.close()
 
-    if cfg.jobs <= 1:
-        for combo in combos:
-            run(combo)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
-            for f in [pool.submit(run, c) for c in combos]:
-                f.result()
-    if bar is not None:
-        bar.close()
-
-
-def _replay_one(
-    sc: Scenario,
-    ro: Rollout,
-    records: Sequence[Any],
-    combo: Combination,
-    cfg: RunConfig,
-    done: set[tuple[str, str, str, int]],
-    add: Callable[[dict[str, Any]], None],
-    tick: Callable[[], None],
-) -> None:
-    """One combination through the windows, in order, with its warm/hot chain."""
-    runner = open_adapter(combo, cfg)
     try:
-        runner.reset()
-        prev = prev_qp = None
-        before = _window_before(ro, records[0].qp.index) if records else None
-        if before is not None:
-            # an untimed, unrecorded solve of the window before the first one, so
-            # that warm and hot starts of the first window have a previous window
-            # like every other
-            first = runner.solve_many(before.qp, None, None, 1, 0.0)[-1]
-            runner.commit(before.qp, first)
-            prev, prev_qp = (first, before.qp) if first.found else (None, None)
-        chain_broken = False
-        for w in records:
-            if (combo.backend, combo.variant, combo.settings, w.qp.index) in done:
-                chain_broken = True
-                prev = prev_qp = None
-                tick()
-                continue
-            note = (
-                "resumed: warm/hot chain restarted here"
-                if chain_broken and combo.variant != "cold"
-                else ""
-            )
-            chain_broken = False
-            if prev_qp is not None and prev_qp.index != w.qp.index - 1:
-                prev = prev_qp = None  # a subset with a gap: no previous window
-            outs = runner.solve_many(w.qp, prev, prev_qp, cfg.repeat, cfg.repeat_budget_s)
-            out = outs[-1]
-            runner.commit(w.qp, out)
-            add(make_row(sc.name, w.qp, combo, outs, w.x, "replay", note, cfg.time_limit))
-            prev, prev_qp = (out, w.qp) if out.found else (None, None)
-            tick()
+        if cfg.jobs <= 1:
+            for group in groups.values():
+                run(group)
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
+                for f in [pool.submit(run, g) for g in groups.values()]:
+                    f.result()
     finally:
-        runner.close()
+        if bar is not None:
+            bar.close()
+
+
+class _Chain:
+    """One combination's pass through the replayed windows, one window per call."""
+
+    def __init__(
+        self,
+        ro: Rollout,
+        combo: Combination,
+        cfg: RunConfig,
+        sc_name: str,
+        done: set[tuple[str, str, str, int]],
+        add: Callable[[dict[str, Any]], None],
+        skip: Callable[[], None],
+    ) -> None:
+        self.combo, self.cfg, self.sc_name = combo, cfg, sc_name
+        self.done, self.add, self.skip = done, add, skip
+        self.runner = open_adapter(combo, cfg)
+        self.runner.reset()
+        self.prev: Any = None
+        self.prev_qp: WindowQP | None = None
+        self.chain_broken = False
+
+    def prime(self, before: Any) -> None:
+        """An untimed, unrecorded solve of the window before the first one.
+
+        Warm and hot starts of the first window then have a previous window,
+        like every other.
+        """
+        if before is None:
+            return
+        first = self.runner.solve_many(before.qp, None, None, 1, 0.0)[-1]
+        self.runner.commit(before.qp, first)
+        self.prev, self.prev_qp = (first, before.qp) if first.found else (None, None)
+
+    def step(self, w: Any) -> None:
+        """Solve window ``w`` (``repeat`` times) and record its row."""
+        combo, cfg = self.combo, self.cfg
+        if (combo.backend, combo.variant, combo.settings, w.qp.index) in self.done:
+            self.chain_broken = True
+            self.prev = self.prev_qp = None
+            self.skip()
+            return
+        note = (
+            "resumed: warm/hot chain restarted here"
+            if self.chain_broken and combo.variant != "cold"
+            else ""
+        )
+        self.chain_broken = False
+        if self.prev_qp is not None and self.prev_qp.index != w.qp.index - 1:
+            self.prev = self.prev_qp = None  # a subset with a gap: no previous window
+        outs = self.runner.solve_many(
+            w.qp, self.prev, self.prev_qp, cfg.repeat, cfg.repeat_budget_s
+        )
+        out = outs[-1]
+        self.runner.commit(w.qp, out)
+        self.add(make_row(self.sc_name, w.qp, combo, outs, w.x, "replay", note, cfg.time_limit))
+        self.prev, self.prev_qp = (out, w.qp) if out.found else (None, None)
+
+    def close(self) -> None:
+        self.runner.close()
 
 
 @dataclass
