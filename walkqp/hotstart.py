@@ -157,12 +157,15 @@ def guess_active_set(
             kn = bisect.bisect_left(times_l, tk - _TOL_T)
         if 0 <= kn <= last_new and sp_item(kn) == poly and rps_item(kn) > edge:
             out.append(off_item(kn) + edge)
-    if last_double:
-        return np.array(sorted(set(out)), dtype=np.intp)  # neither rule below applies
+    # the two rules below concern a single support at the end of the preview that is
+    # new in this window or ends exactly there; in most windows neither applies
+    new_foot = last_poly not in prev_span
+    if last_double or not (new_foot or abs(geo.ends.item(last_poly) - times.item(last_new)) < 1e-9):
+        return np.array(sorted(set(out)), dtype=np.intp)
     phases = nl.sample_phase
     singles = [p for p, (k0, _) in new_span.items() if p != last_poly and phases[k0] != "double"]
     # o3: a new single support became visible at the end of the preview
-    if last_poly not in prev_span and singles:
+    if new_foot and singles:
         before = singles[-1]
         d = geo.centre[last_poly] - geo.centre[before]
         s, c = geo.start[last_poly], geo.count[last_poly]
