@@ -13,8 +13,8 @@ talks to it over a pipe:
   ``info["ipc_wall_s"]`` holds the parent's round trip for the whole batch).
   The repeats run back to back and their outcomes are sent after the last
   one: a pipe write between two repeats wakes the parent, and the context
-  switch cost the next repeat about 20 us here (a 16 us solve measured 36 us),
-  which distorted exactly the fastest entries.
+  switch that follows lands in the next repeat's time, which distorts the
+  fastest entries most.
 * If the worker does not answer within ``time_limit * repeats + margin_s``
   seconds it is killed and the missing repeats are returned as
   ``status="timeout"`` outcomes; if it dies (segfault, ``os._exit``...) they
