@@ -458,6 +458,20 @@ def _speed_targets(nom: ScenarioTables) -> list[_Claim]:
         r = entry_rows(w, backend, variant)
         return median_success_time(r) if r is not None else math.nan
 
+    def paired(a: str, b: str) -> float:
+        """Median over the windows both solved of time(a) / time(b), ``"backend/variant"`` names."""
+        ra, rb = (entry_rows(w, *e.split("/")) if e else None for e in (a, b))
+        if ra is None or rb is None:
+            return math.nan
+        j = ra[bool_column(ra["success"])].merge(
+            rb[bool_column(rb["success"])], on="window", suffixes=("_a", "_b")
+        )
+        r = pd.to_numeric(j["time_median_s_a"], errors="coerce") / pd.to_numeric(
+            j["time_median_s_b"], errors="coerce"
+        )
+        r = r[np.isfinite(r)]
+        return float(r.median()) if len(r) else math.nan
+
     g, o, f = med("walkqp", "guess"), med("walkqp", "oracle"), med("walkqp", "floor")
     best_qps = (math.nan, "")
     best_native = (math.nan, "")
@@ -515,7 +529,11 @@ def _speed_targets(nom: ScenarioTables) -> list[_Claim]:
         c = _Claim(name, target)
         if a == a and b == b and b > 0:
             c.measured = a / b
-            c.source = f"nominal/windows.csv, {HIGH}: median time_median_s of successful windows, {what} ({a * 1e3:.3g} ms / {b * 1e3:.3g} ms)"
+            pr = paired(*what.split(" / "))
+            c.source = (
+                f"nominal/windows.csv, {HIGH}: median time_median_s of successful windows, {what} "
+                f"({a * 1e3:.3g} ms / {b * 1e3:.3g} ms); median of the per-window ratios {pr:.3g}"
+            )
         else:
             c.source = f"not computed: {what} missing in nominal/windows.csv"
         _check(c, ok)
