@@ -71,6 +71,17 @@ NNLS passive set becomes the working set) or d is a descent direction along
 which the next step is strictly positive, so the objective strictly decreases
 and no working set can repeat: the method terminates finitely.
 
+The first subproblem on a guess
+-------------------------------
+:func:`solve_working_set` is the first iteration of the method on a guessed
+working set W, done before any initial point exists: the subproblem solution
+x_W and its multipliers do not depend on x0, and when x_W is feasible with
+non-negative multipliers it is the optimum (one iteration, no change).  Its
+equality solve, :func:`solve_equality`, uses a precomputed P^{-1} through the
+Schur complement ``S = C P^{-1} C'`` (Cholesky, LAPACK ``dposv``).  A right
+guess thus costs one equality solve, one product with G and a sign test; a
+wrong one (None) falls back to :func:`solve_active_set` from a feasible x0.
+
 Status values
 -------------
 ``"optimal"``, ``"iteration_limit"``, ``"time_limit"``, ``"infeasible_start"``
