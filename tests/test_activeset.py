@@ -796,3 +796,27 @@ def test_solve_working_set_bad_input():
     r = solve_working_set(q, G, far, working_set=[], hess_inv=Hinv)
     assert r is not None and np.allclose(r.x, xu) and not r.z.any()
     assert solve_working_set(q, G, G @ xu - 1.0, working_set=[], hess_inv=Hinv) is None
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_solve_qp_hess_inv_finishes_a_right_guess_without_an_initial_point(seed):
+    """With hess_inv and the optimal active set, solve_qp needs no x0 and agrees with quadprog."""
+    P, q, G, h, A, b, xf = random_qp(seed, 12, 30, 2)
+    lb, ub = -3.0 * np.ones(12), 3.0 * np.ones(12)
+    ref = quadprog_reference(P, q, G, h, A, b, lb, ub)
+    cold = solve_qp(P, q, G, h, A, b, lb, ub)
+    assert cold.found and cold.extras["phase1"] != "working_set"
+    ws = cold.extras["working_set"]
+    hot = solve_qp(P, q, G, h, A, b, lb, ub, working_set=ws, hess_inv=np.linalg.inv(P))
+    assert hot.found and hot.extras["phase1"] == "working_set"
+    assert (hot.extras["iterations"], hot.extras["added"], hot.extras["removed"]) == (1, 0, 0)
+    np.testing.assert_allclose(hot.x, ref.x, atol=1e-7)
+    np.testing.assert_allclose(hot.z, cold.z, atol=1e-8)
+    np.testing.assert_allclose(hot.z_box, cold.z_box, atol=1e-8)
+    assert sorted(hot.extras["working_set"].tolist()) == sorted(ws.tolist())
+    # a wrong guess falls back to the method from a phase-1 point, same answer
+    wrong = solve_qp(P, q, G, h, A, b, lb, ub, working_set=ws[:-1], hess_inv=np.linalg.inv(P))
+    assert wrong.found and wrong.extras["phase1"] != "working_set"
+    np.testing.assert_allclose(wrong.x, ref.x, atol=1e-7)
+    with pytest.raises(ValueError, match="hess_inv"):
+        solve_qp(P, q, G, h, hess_inv=np.eye(3))

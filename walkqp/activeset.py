@@ -1217,6 +1217,7 @@ def find_feasible_point(
 # ---------------------------------------------------------------------------
 
 _OPTIONS = {
+    "hess_inv",
     "chol",
     "chol_inv",
     "max_iter",
@@ -1298,7 +1299,10 @@ def solve_qp(
     **options :
         ``chol`` (lower L with P = L L'), ``chol_inv`` (L^{-1}), ``max_iter``, ``time_limit``,
         ``feas_tol``, ``dual_tol``, ``dep_tol``, ``step_tol`` (see
-        :func:`solve_active_set`); ``verbose`` is accepted and ignored.
+        :func:`solve_active_set`); ``hess_inv`` (P^{-1}): the first subproblem on
+        ``working_set`` is then tried before any initial point is needed
+        (:func:`solve_working_set`), so a right guess costs one equality
+        solve; ``verbose`` is accepted and ignored.
 
     Returns
     -------
@@ -1311,7 +1315,9 @@ def solve_qp(
         ``obj``, ``found`` (True iff status is ``"optimal"``) and ``extras``
         with ``status``, ``working_set`` (external numbering), ``iterations``,
         ``added``, ``removed``, ``local_solves`` and ``phase1`` (how x0 was
-        obtained: ``"initvals"``, ``"unconstrained"``, ``"lp"``).
+        obtained: ``"initvals"``, ``"unconstrained"``, ``"lp"``, or
+        ``"working_set"`` when the first subproblem on the guess was optimal and
+        no x0 was needed).
     """
     options = dict(options)
     options.pop("verbose", None)
@@ -1364,6 +1370,11 @@ def solve_qp(
     problem = Problem(P, q, G, h, A, b, lb, ub)
     solution = Solution(problem)
 
+    hess_inv = options.pop("hess_inv", None)
+    if hess_inv is not None:
+        hess_inv = _dense(hess_inv, "hess_inv")
+        if hess_inv.shape != (n, n):
+            raise ValueError(f"hess_inv must have shape {(n, n)}, got {hess_inv.shape}")
     chol = options.pop("chol", None)
     if chol is None:
         T = _cholesky(0.5 * (P + P.T))
@@ -1414,30 +1425,41 @@ def solve_qp(
                 ws_int.append(int(int_of_ext[i]))
 
     feas_tol = float(options.get("feas_tol", 1e-9))
+    x0 = None
     if initvals is not None:
         x0 = _vector(initvals, "initvals", n)
         if not np.isfinite(x0).all():
             raise ValueError("initvals contains inf")
         phase1 = "initvals"
-    else:
-        x0, phase1 = _phase1_point(chol_arg, n, q, Gs, hs, A, b, feas_tol)
+    res = None
+    if hess_inv is not None:
+        # a hot start that may need no initial point: the first subproblem on the guess
+        res = solve_working_set(
+            q, Gs, hs, A, b, working_set=sorted(set(ws_int)), hess_inv=hess_inv,
+            feas_tol=feas_tol, dual_tol=float(options.get("dual_tol", 1e-10)),
+        )  # fmt: skip
+        if res is not None:
+            phase1 = "working_set"
+    if res is None:
+        if x0 is None:
+            x0, phase1 = _phase1_point(chol_arg, n, q, Gs, hs, A, b, feas_tol)
 
-    if x0 is None:
-        solution.found = False
-        solution.extras = {
-            "status": phase1,
-            "working_set": np.empty(0, dtype=np.intp),
-            "iterations": 0,
-            "added": 0,
-            "removed": 0,
-            "local_solves": 0,
-            "phase1": phase1,
-        }
-        return solution
+        if x0 is None:
+            solution.found = False
+            solution.extras = {
+                "status": phase1,
+                "working_set": np.empty(0, dtype=np.intp),
+                "iterations": 0,
+                "added": 0,
+                "removed": 0,
+                "local_solves": 0,
+                "phase1": phase1,
+            }
+            return solution
 
-    res = solve_active_set(
-        None, q, Gs, hs, A, b, x0=x0, working_set=ws_int, chol=chol_arg, **options
-    )
+        res = solve_active_set(
+            None, q, Gs, hs, A, b, x0=x0, working_set=ws_int, chol=chol_arg, **options
+        )
 
     # ---- map back ---------------------------------------------------------------
     z_all = np.zeros(n_ext)
