@@ -248,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs",
         type=int,
         default=1,
-        help="combinations run at once, each in its own worker process (default 1; replay mode)",
+        help="backends run at once (their combinations each in a worker process; default 1; replay mode)",
     )
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-report", action="store_true", help="tables only, no report and figures")

@@ -73,7 +73,9 @@ EXPECTED_COLUMNS: dict[str, tuple[str, ...]] = {
 
 TIMING_NOTE = (
     "Times were measured on a shared {cores}-core machine: they are only comparable as ratios "
-    "within one run (same machine, same moment), not across runs nor with the paper's 2008 C++ timings."
+    "within one run (same machine, same moment), not across runs nor with the paper's 2008 C++ timings. "
+    "The variants and settings of one backend went through the windows together, so they were timed "
+    "side by side window by window; different backends ran one after another."
 )
 
 
@@ -812,7 +814,7 @@ def header_lines(env: dict[str, Any], env_problem: str) -> list[str]:
         f"- solvers: {sv}",
         f"- settings profiles: {st}",
         f"- repeats per window: {get('repeat')} (within a {get('repeat_budget_s')} s budget); mode: {get('mode')}; "
-        f"time limit: {get('time_limit')} s; combinations run at once: {get('jobs')}",
+        f"time limit: {get('time_limit')} s; backends run at once: {get('jobs')}",
     ]
     if env.get("machine_note"):
         lines.append(f"- machine: {env['machine_note']}")
