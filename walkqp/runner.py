@@ -585,8 +585,9 @@ def replay(
     over seconds, guess / oracle / floor or hot / cold are paired per window.
     Groups run one after another, or ``cfg.jobs`` at a time, each member in
     its own worker process (the home-grown solver too when ``jobs`` > 1, so
-    every entry is timed under the same conditions); a worker waits for at
-    most its few siblings between two windows, so it keeps its steady state.
+    every entry is timed under the same conditions).  Between two windows a
+    worker waits only for its few siblings; a backend with a large workspace
+    still starts each window with colder caches than it would running alone.
     Rows are journaled as they come.
     """
     records = [w for w in ro.windows if w.x is not None]
