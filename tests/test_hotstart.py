@@ -168,3 +168,14 @@ def test_skipping_the_initial_point_changes_nothing(rollouts, name):
             shortcut += 1
         prev, prev_qp = out, w.qp
     assert shortcut >= len(ro.windows) // 2
+
+
+def test_floor_on_a_dependent_reference_set_is_a_failed_outcome(rollouts):
+    """A repeated row in the known active set makes the Schur complement singular: a recorded failure."""
+    w = rollouts("nominal").windows[10]
+    ad = make_adapter("floor", {"settings_profile": "high_accuracy"})
+    act = ad._oracle_set(w.qp)
+    ad._oracle[id(w.qp)] = np.concatenate([act, act[:1]])
+    out = ad.solve(w.qp, None, None)
+    assert out.status == "singular" and not out.found and out.x is None
+    assert "dependent rows" in out.reason

@@ -91,7 +91,16 @@ class HomegrownAdapter:
         act = self._oracle_set(qp)
         Hinv = qp.precomputed.Hinv
         t0 = time.perf_counter_ns()
-        x, lam, _ = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, act, Hinv)
+        sol = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, act, Hinv)
+        if sol is None:
+            t1 = time.perf_counter_ns()
+            return SolveOutcome.failure(
+                "singular",
+                "the reference active set has dependent rows: C H^-1 C' is not positive definite",
+                solve_s=(t1 - t0) * 1e-9,
+                wall_s=(t1 - wall0) * 1e-9,
+            )
+        x, lam, _ = sol
         p = qp.n_eq
         z = np.zeros(qp.n_ineq)
         z[act] = lam[p:]
