@@ -160,7 +160,8 @@ def guess_active_set(
     # the two rules below concern a single support at the end of the preview that is
     # new in this window or ends exactly there; in most windows neither applies
     new_foot = last_poly not in prev_span
-    if last_double or not (new_foot or abs(geo.ends.item(last_poly) - times.item(last_new)) < 1e-9):
+    ends_here = abs(geo.ends.item(last_poly) - times.item(last_new)) < 1e-9
+    if last_double or not (new_foot or ends_here):
         return np.array(sorted(set(out)), dtype=np.intp)
     phases = nl.sample_phase
     singles = [p for p, (k0, _) in new_span.items() if p != last_poly and phases[k0] != "double"]
@@ -188,7 +189,7 @@ def guess_active_set(
             if row is not None and back != inner:
                 out = [r for r in out if r != row]
     # a single support ending exactly at the end of the preview: its outer side is active there
-    if singles and abs(geo.ends.item(last_poly) - times.item(last_new)) < 1e-9:
+    if singles and ends_here:
         d = geo.centre[last_poly] - geo.centre[singles[-1]]
         row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
         if row is not None:
