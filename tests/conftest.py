@@ -12,8 +12,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 @pytest.fixture(scope="session")
 def rollouts():
     """Reference rollouts (quadprog) of the built-in scenarios, computed on demand."""
-    from walkqp.closedloop import rollout
-    from walkqp.scenario import load_scenario
+    from walkqp.mpc.closedloop import rollout
+    from walkqp.mpc.scenario import load_scenario
 
     cache: dict[str, object] = {}
 

@@ -1,4 +1,4 @@
-"""Tests of the primal active-set solver :mod:`walkqp.activeset`.
+"""Tests of the primal active-set solver :mod:`walkqp.solver.activeset`.
 
 Every test compares against an independent certificate: quadprog's solution,
 a solution known by construction, qpsolvers' reference solutions, or the KKT
@@ -18,12 +18,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from qpsolvers import problems as qp_problems
 
-from walkqp.activeset import (
+from walkqp.solver import (
     STATUSES,
     ActiveSetResult,
-    _nnls,
-    _qr_columns,
-    _remove_column,
     find_feasible_point,
     kkt_residuals,
     solve_active_set,
@@ -31,6 +28,8 @@ from walkqp.activeset import (
     solve_qp,
     solve_working_set,
 )
+from walkqp.solver.degenerate import _nnls
+from walkqp.solver.linalg import _qr_columns, _remove_column
 
 KKT_TOL = 1e-9
 

@@ -1,4 +1,4 @@
-"""Tests of walkqp.backends (adapters, registry) and walkqp.isolation."""
+"""Tests of walkqp.backends (adapters, registry) and walkqp.backends.isolation."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import scipy.linalg as sla
 
 from walkqp import backends as B
 from walkqp.backends import SolveOutcome
-from walkqp.isolation import IsolatedAdapter
-from walkqp.metrics import evaluate
-from walkqp.qp import WindowLayout, WindowQP
+from walkqp.backends.isolation import IsolatedAdapter
+from walkqp.bench.metrics import evaluate
+from walkqp.mpc.qp import WindowLayout, WindowQP
 
 # --------------------------------------------------------------------------
 # A small closed-loop walking-like sequence generator

@@ -1,4 +1,4 @@
-"""ZMP preview control vs LMPC on the same plan and pushes (walkqp.baseline)."""
+"""ZMP preview control vs LMPC on the same plan and pushes (walkqp.studies.baseline)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from walkqp.baseline import (
+from walkqp.mpc.closedloop import initial_state, make_builder
+from walkqp.mpc.scenario import load_scenario
+from walkqp.studies.baseline import (
     BASELINE_COLUMNS,
     TRAJECTORY_COLUMNS,
     preview_baseline,
@@ -17,9 +19,7 @@ from walkqp.baseline import (
     write_baseline,
     zmp_violation,
 )
-from walkqp.closedloop import initial_state, make_builder
-from walkqp.preview import simulate_preview_control
-from walkqp.scenario import load_scenario
+from walkqp.studies.preview import simulate_preview_control
 
 STRONG = 0.3  # m/s lateral
 

@@ -3,9 +3,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from walkqp.closedloop import backward_estimate, rollout
-from walkqp.model import step
-from walkqp.scenario import Push, load_scenario
+from walkqp.mpc.closedloop import backward_estimate, rollout
+from walkqp.mpc.model import step
+from walkqp.mpc.scenario import Push, load_scenario
 
 
 @pytest.mark.parametrize("name", ["nominal", "variable", "fast"])
@@ -60,7 +60,7 @@ def test_an_infeasible_window_ends_the_rollout_there():
     infeasible path is driven by a window whose constraints contradict each other."""
     import dataclasses as dc
 
-    from walkqp.closedloop import StepResult, quadprog_solver
+    from walkqp.mpc.closedloop import StepResult, quadprog_solver
 
     sc = load_scenario("nominal").replace_run(windows=12)
 

@@ -3,8 +3,8 @@ import math
 
 import numpy as np
 
-from walkqp.gait import build_timeline, foot_corners, polygon_from_points
-from walkqp.scenario import load_scenario
+from walkqp.mpc.gait import build_timeline, foot_corners, polygon_from_points
+from walkqp.mpc.scenario import load_scenario
 
 
 def test_single_support_is_the_foot_rectangle():
@@ -62,7 +62,7 @@ def test_timeline_timing_and_footsteps():
 
 def test_explicit_footsteps_replace_generated_ones():
     sc = load_scenario("nominal")
-    from walkqp.scenario import Footstep
+    from walkqp.mpc.scenario import Footstep
 
     steps = (Footstep("left", 0.25, 0.1), Footstep("right", 0.5, -0.1), Footstep("left", 0.5, 0.1))
     sc = dataclasses.replace(sc, gait=dataclasses.replace(sc.gait, footsteps=steps))

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from walkqp.activeset import kkt_residuals, solve_active_set
-from walkqp.closedloop import initial_state, make_builder
-from walkqp.homegrown import make_adapter
-from walkqp.hotstart import feasible_point, guess_active_set
-from walkqp.scenario import load_scenario
+from walkqp.backends.walkqp import make_adapter
+from walkqp.mpc.closedloop import initial_state, make_builder
+from walkqp.mpc.scenario import load_scenario
+from walkqp.solver import kkt_residuals, solve_active_set
+from walkqp.solver.hotstart import feasible_point, guess_active_set
 
 
 def _sequence(ro, variant):

@@ -1,4 +1,4 @@
-"""Tests of walkqp.metrics against qpsolvers' residuals and by hand."""
+"""Tests of walkqp.bench.metrics against qpsolvers' residuals and by hand."""
 
 from __future__ import annotations
 
@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from walkqp.metrics import TOLERANCES, evaluate, objective, relative_objective_error, zmp_violation
-from walkqp.qp import WindowLayout, WindowQP
+from walkqp.bench.metrics import (
+    TOLERANCES,
+    evaluate,
+    objective,
+    relative_objective_error,
+    zmp_violation,
+)
+from walkqp.mpc.qp import WindowLayout, WindowQP
 
 
 def random_qp(n: int = 12, m: int = 20, meq: int = 0, seed: int = 0) -> WindowQP:

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from walkqp.model import output_row, predictions, step, transition
+from walkqp.mpc.model import output_row, predictions, step, transition
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from walkqp.preview import (
+from walkqp.studies.preview import (
     PreviewGains,
     cart_table_matrices,
     closed_loop_matrix,

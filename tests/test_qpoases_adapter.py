@@ -1,4 +1,4 @@
-"""qpOASES adapters (walkqp.qpoases_adapter) on real walking sequences.
+"""qpOASES adapters (walkqp.backends.qpoases) on real walking sequences.
 
 Skipped when the qpOASES binding (native/qpoases_shim) is not installed.
 """
@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip("walkqp_qpoases")
 
-from walkqp.closedloop import rollout  # noqa: E402
-from walkqp.qpoases_adapter import make_adapter  # noqa: E402
-from walkqp.scenario import load_scenario  # noqa: E402
+from walkqp.backends.qpoases import make_adapter  # noqa: E402
+from walkqp.mpc.closedloop import rollout  # noqa: E402
+from walkqp.mpc.scenario import load_scenario  # noqa: E402
 
 
 def _rollout(name: str, windows: int):

@@ -17,10 +17,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from walkqp import figures as F
 from walkqp import report as R
-from walkqp import verify as V
-from walkqp.scenario import load_scenario, to_toml
+from walkqp.mpc.scenario import load_scenario, to_toml
+from walkqp.report import figures as F
+from walkqp.report import verify as V
 
 FIRST, N_WIN = 120, 20
 WINDOWS = list(range(FIRST, FIRST + N_WIN))

@@ -5,8 +5,8 @@ import numpy as np
 import pandas as pd
 
 from walkqp import backends
+from walkqp.bench.rows import COLUMNS, SUMMARY_COLUMNS, summarize
 from walkqp.cli import main
-from walkqp.runner import COLUMNS, SUMMARY_COLUMNS, summarize
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -162,7 +162,8 @@ def test_shifted_geometric_mean_and_failures():
 
 def test_a_correct_but_too_slow_solve_is_a_time_limit_failure(rollouts):
     from walkqp.backends import SolveOutcome
-    from walkqp.runner import Combination, make_row
+    from walkqp.bench.plan import Combination
+    from walkqp.bench.rows import make_row
 
     w = rollouts("nominal").windows[0]
     out = SolveOutcome(

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from walkqp.sampling import SamplingError, finest_first
+from walkqp.mpc.sampling import SamplingError, finest_first
 
 
 def test_constant_windows_have_150_variables_and_the_316_row_window(rollouts):

@@ -1,4 +1,4 @@
-"""The horizon study (walkqp.scaling)."""
+"""The horizon study (walkqp.studies.scaling)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from walkqp.runner import RunConfig
-from walkqp.scaling import (
+from walkqp.bench.plan import RunConfig
+from walkqp.bench.solversets import parse_solver_set
+from walkqp.mpc.scenario import load_scenario
+from walkqp.studies.scaling import (
     FIT_COLUMNS,
     SCALE_COLUMNS,
     fit_slopes,
@@ -17,8 +19,6 @@ from walkqp.scaling import (
     main_scale,
     scale,
 )
-from walkqp.scenario import load_scenario
-from walkqp.solversets import parse_solver_set
 
 SET_TOML = 'settings = ["default"]\n[[solver]]\nbackend = "walkqp"\nvariants = ["guess"]\n[[solver]]\nbackend = "quadprog"\nvariants = ["cold"]\n'
 

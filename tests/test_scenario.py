@@ -3,7 +3,13 @@ from pathlib import Path
 import pytest
 
 from walkqp.cli import main
-from walkqp.scenario import ScenarioError, builtin_scenarios, load_scenario, parse_scenario, to_toml
+from walkqp.mpc.scenario import (
+    ScenarioError,
+    builtin_scenarios,
+    load_scenario,
+    parse_scenario,
+    to_toml,
+)
 
 NOMINAL = (Path(__file__).resolve().parent.parent / "scenarios" / "nominal.toml").read_text()
 

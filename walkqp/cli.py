@@ -24,9 +24,9 @@ def _err(msg: str) -> None:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from walkqp.closedloop import rollout
-    from walkqp.export import export_rollout
-    from walkqp.scenario import ScenarioError, load_scenario
+    from walkqp.bench.export import export_rollout
+    from walkqp.mpc.closedloop import rollout
+    from walkqp.mpc.scenario import ScenarioError, load_scenario
 
     try:
         sc = load_scenario(args.scenario)
@@ -69,9 +69,12 @@ QUICK = {"windows": "120:150", "repeat": 1}
 def cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from walkqp import runner
-    from walkqp.scenario import ScenarioError, builtin_scenarios, load_scenario
-    from walkqp.solversets import PROFILES, SolverSetError, load_solver_set
+    from walkqp.bench.environment import pin_threads, write_environment
+    from walkqp.bench.plan import RunConfig, expand
+    from walkqp.bench.runner import run_scenario
+    from walkqp.bench.solversets import PROFILES, SolverSetError, load_solver_set
+    from walkqp.mpc.scenario import ScenarioError, builtin_scenarios, load_scenario
+    from walkqp.studies.baseline import scenario_baseline
 
     names: list[str] = []
     for s in args.scenario or ["nominal"]:
@@ -95,7 +98,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ValueError:
         _err(f"--windows: cannot parse {args.windows!r} (use e.g. 0:100 or 120,132)")
         return EXIT_BAD_INPUT
-    cfg = runner.RunConfig(
+    cfg = RunConfig(
         settings=tuple(settings),
         repeat=args.repeat if args.repeat is not None else (QUICK["repeat"] if args.quick else 5),
         windows=windows,
@@ -106,20 +109,20 @@ def cmd_run(args: argparse.Namespace) -> int:
         jobs=max(1, args.jobs),
     )
     try:
-        runner.expand(sset, settings)
+        expand(sset, settings)
     except (KeyError, ValueError) as exc:
         _err(str(exc.args[0] if exc.args else exc))
         return EXIT_BAD_INPUT
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    pins = runner.pin_threads()
+    pins = pin_threads()
     code = EXIT_OK
     t0 = time.perf_counter()
     try:
-        runner.write_environment(out, cfg, sset)
+        write_environment(out, cfg, sset)
         for sc in scenarios:
             t1 = time.perf_counter()
-            df, summary, messages = runner.run_scenario(sc, sset, cfg, out)
+            df, summary, messages = run_scenario(sc, sset, cfg, out, on_reference=scenario_baseline)
             for m in messages:
                 print(m if m.startswith("info: ") else f"note: {m}", file=sys.stderr)
             if any(not m.startswith(("skipped", "info: ")) for m in messages):
@@ -183,8 +186,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_scale(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from walkqp.scaling import main_scale
-    from walkqp.solversets import SolverSetError, load_solver_set
+    from walkqp.bench.solversets import SolverSetError, load_solver_set
+    from walkqp.studies.scaling import main_scale
 
     try:
         load_solver_set(args.solvers)
@@ -200,10 +203,10 @@ def cmd_scale(args: argparse.Namespace) -> int:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from walkqp.scenario import builtin_scenarios
+    from walkqp.mpc.scenario import builtin_scenarios
 
     print("scenarios:", ", ".join(builtin_scenarios()))
-    from walkqp.solversets import builtin_solver_sets
+    from walkqp.bench.solversets import builtin_solver_sets
 
     print("solver sets:", ", ".join(builtin_solver_sets()))
     from walkqp import backends

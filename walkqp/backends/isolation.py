@@ -1,0 +1,602 @@
+"""Run an adapter in a worker process, with a time limit per solve.
+
+Backends without a time limit of their own (cvxopt, ecos, piqp, proxqp,
+quadprog, pyqpmad, user callables, see
+:func:`walkqp.backends.has_native_time_limit`) can hang or crash the
+benchmark.  :class:`IsolatedAdapter` builds the adapter inside a worker
+process, which therefore holds the adapter's persistent (hot-start) state, and
+talks to it over a pipe:
+
+* ``solve_many(qp, previous, previous_qp, repeats)`` sends the window once and
+  receives the ``repeats`` outcomes, each timed *inside* the worker (the
+  adapter's own ``solve_s`` / ``build_s`` / ``wall_s``, no IPC included;
+  ``info["ipc_wall_s"]`` holds the parent's round trip for the whole batch).
+  The repeats run back to back and their outcomes are sent after the last
+  one: a pipe write between two repeats wakes the parent, and the context
+  switch that follows lands in the next repeat's time, which distorts the
+  fastest entries most.
+* If the worker does not answer within ``time_limit * repeats + margin_s``
+  seconds it is killed and the missing repeats are returned as
+  ``status="timeout"`` outcomes; if it dies (segfault, ``os._exit``...) they
+  are ``status="crash"`` with the exit code / signal in ``reason``.  Outcomes
+  received before the failure (earlier windows) are kept; the repeats of the
+  window that failed all become failures, since they travel together.
+* The next call starts a fresh worker: the persistent state (factorizations,
+  working set) is lost, which the first outcome after the restart notes with
+  ``info["worker_restarted"] = True`` and ``info["note"]``.
+* An exception escaping the adapter's ``solve`` (a user adapter breaking the
+  contract) becomes a ``status="error"`` outcome; outcomes pass through
+  :func:`walkqp.backends.sanitize_outcome` (NaN check) in the worker.
+
+Start method: ``forkserver`` by default (``spawn`` where unavailable).  Plain
+``fork`` copies the parent at an arbitrary point: the parent has run solvers
+that use OpenMP / BLAS thread pools (HiGHS, PIQP, Clarabel, ...) and a forked
+child of a multi-threaded process can deadlock in them.  ``spawn`` is safe but
+pays a fresh interpreter plus the numpy / scipy / qpsolvers imports at every
+worker (re)start (0.7 s measured here).  The fork server is a clean,
+single-threaded process started once (0.5 s) that preloads those modules and
+has run no solver, so each new worker is a cheap fork of it (10 ms).  As with
+any ``spawn``/``forkserver`` use, a script creating isolated adapters must
+guard its entry point with ``if __name__ == "__main__":`` (the workers
+re-import the main module).  The parent's ``sys.path`` is sent to every
+worker so that ``module:function`` factories importable in the parent (e.g.
+from a test directory) are importable in the worker.
+
+Each window crosses the pipe once (later messages refer to it by a token),
+the precomputed sampling data attached to it (``WindowQP.precomputed``) once
+per object, and P not at all when it is that data's Hessian.
+
+Use as a context manager, or call :meth:`IsolatedAdapter.close`; a finalizer
+also stops the worker at interpreter exit.  Workers are always joined after
+being stopped or killed, so no zombie is left behind.
+"""
+
+from __future__ import annotations
+
+import atexit
+import dataclasses
+import gc
+import math
+import multiprocessing as mp
+import signal
+import sys
+import time
+import traceback
+import weakref
+from typing import Any
+
+from walkqp.backends.contract import SolveOutcome, sanitize_outcome
+from walkqp.backends.registry import make_adapter
+from walkqp.mpc.qp import WindowQP
+
+__all__ = ["IsolatedAdapter", "DEFAULT_TIME_LIMIT", "default_start_method"]
+
+#: Windows the worker keeps (the current one, its predecessor, one spare).
+_WINDOW_CACHE = 3
+
+#: Per-solve time limit used when none is given (qpbenchmark's runtime tolerance).
+DEFAULT_TIME_LIMIT = 10.0
+
+_PRELOAD = [
+    "numpy",
+    "scipy.linalg",
+    "scipy.sparse",
+    "qpsolvers",
+    "walkqp.mpc.qp",
+    "walkqp.backends",
+]
+
+
+_USED_FORKSERVER = False
+
+
+def _stop_helpers() -> None:
+    """At exit, stop (and reap) the fork server and resource tracker we started.
+
+    They would otherwise exit on their own after the parent, as orphans, and
+    linger as zombies where PID 1 does not reap promptly.
+    """
+    if not _USED_FORKSERVER:
+        return
+    try:
+        from multiprocessing import forkserver
+
+        forkserver._forkserver._stop()
+    except Exception:  # noqa: BLE001 - private API, best effort
+        pass
+    try:
+        from multiprocessing import resource_tracker
+
+        resource_tracker._resource_tracker._stop()
+    except Exception:  # noqa: BLE001
+        pass
+
+
+atexit.register(_stop_helpers)
+
+
+def default_start_method() -> str:
+    """``"forkserver"`` where available, else ``"spawn"``."""
+    return "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+
+
+# --------------------------------------------------------------------------
+# Worker side
+# --------------------------------------------------------------------------
+
+
+def _silence_stdout() -> None:
+    """Send the worker's file descriptor 1 to /dev/null.
+
+    Some solver libraries print banners from C code (HiGHS prints one per
+    solve) that would flood the benchmark's output; the worker talks to the
+    parent over its pipe only.  Standard error is kept for real errors.
+    """
+    import os
+
+    try:
+        sys.stdout.flush()
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, 1)
+        os.close(fd)
+    except OSError:
+        pass
+
+
+def _worker_main(
+    conn: Any,
+    factory_spec: str,
+    variant: str,
+    settings_profile: str,
+    time_limit: float | None,
+    extra_settings: dict[str, Any] | None,
+    sys_path: list[str],
+) -> None:
+    """Worker loop: build the adapter, then serve solve / commit / reset."""
+    _silence_stdout()
+    for p in reversed(sys_path):
+        if p not in sys.path:
+            sys.path.insert(0, p)
+    try:
+        adapter = make_adapter(factory_spec, variant, settings_profile, time_limit, extra_settings)
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent
+        conn.send(("init_error", type(exc).__name__, str(exc), traceback.format_exc()))
+        conn.close()
+        return
+    conn.send(("ready", None))
+    pre_cache: dict[int, Any] = {}
+    windows: dict[int, WindowQP] = {}  # the last few windows received, by token
+
+    def decode(enc: Any) -> WindowQP | None:
+        """Rebuild a window sent by :meth:`_Worker.encode` (or fetch a cached one)."""
+        if enc is None:
+            return None
+        if enc[0] == "ref":
+            return windows[enc[1]]
+        _, token, qp, pre_id, p_from_pre, new_pre = enc
+        if new_pre is not None:
+            pre_cache.clear()
+            pre_cache[new_pre[0]] = new_pre[1]
+        if pre_id is not None:
+            pre = pre_cache.get(pre_id)
+            qp = dataclasses.replace(qp, precomputed=pre, **({"P": pre.H} if p_from_pre else {}))
+        windows[token] = qp
+        for old in sorted(windows)[:-_WINDOW_CACHE]:
+            del windows[old]
+        return qp
+
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        kind = msg[0]
+        if kind == "solve":
+            _, qp_enc, previous, prev_enc, repeats, budget = msg
+            qp = decode(qp_enc)
+            prev_qp = decode(prev_enc)
+            spent = 0.0
+            outs: list[SolveOutcome] = []
+            for _ in range(repeats):
+                t0 = time.perf_counter_ns()
+                gc.disable()  # no collection inside the timed region
+                try:
+                    out = adapter.solve(qp, previous, prev_qp)
+                except BaseException as exc:  # noqa: BLE001 - contract breach
+                    out = SolveOutcome.failure("error", f"{type(exc).__name__}: {exc}")
+                    out.wall_s = (time.perf_counter_ns() - t0) * 1e-9
+                    out.solve_s = out.wall_s
+                finally:
+                    gc.enable()
+                out = sanitize_outcome(out)
+                outs.append(out)
+                spent += out.solve_s if out.solve_s == out.solve_s else 0.0
+                if not out.found or spent > budget:
+                    break  # the repeat budget: a slow or failing solve is not repeated
+            for out in outs:
+                conn.send(("outcome", out))
+            conn.send(("done", None))
+        elif kind == "commit":
+            _, qp_enc, outcome = msg
+            try:
+                adapter.commit(decode(qp_enc), outcome)
+                conn.send(("ack", None))
+            except BaseException as exc:  # noqa: BLE001
+                conn.send(("ack", f"{type(exc).__name__}: {exc}"))
+        elif kind == "reset":
+            try:
+                adapter.reset()
+                conn.send(("ack", None))
+            except BaseException as exc:  # noqa: BLE001
+                conn.send(("ack", f"{type(exc).__name__}: {exc}"))
+        elif kind == "close":
+            conn.close()
+            return
+
+
+# --------------------------------------------------------------------------
+# Parent side
+# --------------------------------------------------------------------------
+
+_ERROR_TYPES: dict[str, type[BaseException]] = {
+    "KeyError": KeyError,
+    "ValueError": ValueError,
+    "TypeError": TypeError,
+    "ImportError": ImportError,
+    "ModuleNotFoundError": ModuleNotFoundError,
+    "BackendUnavailableError": ImportError,
+    "AttributeError": AttributeError,
+}
+
+
+class _Worker:
+    """One worker process and its pipe."""
+
+    def __init__(self, ctx: Any, args: tuple, startup_timeout_s: float) -> None:
+        parent_conn, child_conn = ctx.Pipe(duplex=True)
+        self.process = ctx.Process(target=_worker_main, args=(child_conn, *args), daemon=True)
+        self.process.start()
+        child_conn.close()
+        self.conn = parent_conn
+        self.sent_pre: Any = None  # precomputed object last sent (kept alive: ids stay valid)
+        self.sent_windows: list[tuple[int, WindowQP]] = []  # mirrors the worker's window cache
+        self.next_token = 0
+        if not self.conn.poll(startup_timeout_s):
+            self.kill()
+            raise RuntimeError(f"worker did not start within {startup_timeout_s} s")
+        try:
+            msg = self.conn.recv()
+        except EOFError:
+            code = self.exit_description()
+            self.kill()
+            raise RuntimeError(f"worker died during start-up ({code})") from None
+        if msg[0] == "init_error":
+            self.kill()
+            _, name, text, tb = msg
+            exc_type = _ERROR_TYPES.get(name, RuntimeError)
+            if exc_type is KeyError:
+                raise KeyError(text.strip("'\"")) from None
+            raise exc_type(f"{text}") from None
+
+    def encode(self, qp: WindowQP | None) -> Any:
+        """What to send for ``qp``: a reference when the worker already has it.
+
+        A window travels once: later messages about it (the next window's
+        ``previous_qp``, the commit) send its token.  Its precomputed sampling
+        data is sent once per object, and P is not sent when it is that data's
+        Hessian (the builder shares one P per sampling sequence), which the
+        worker restores from it.
+        """
+        if qp is None:
+            return None
+        for token, sent in self.sent_windows:
+            if sent is qp:
+                return ("ref", token)
+        pre = qp.precomputed
+        pre_id = new_pre = None
+        p_from_pre = False
+        changes: dict[str, Any] = {}
+        if pre is not None:
+            if self.sent_pre is not pre:
+                self.sent_pre = pre
+                new_pre = (id(pre), pre)
+            pre_id = id(pre)
+            changes["precomputed"] = None
+            if qp.P is getattr(pre, "H", None):
+                changes["P"] = None
+                p_from_pre = True
+        token = self.next_token
+        self.next_token += 1
+        self.sent_windows = [*self.sent_windows, (token, qp)][-_WINDOW_CACHE:]
+        return (
+            "new",
+            token,
+            dataclasses.replace(qp, **changes) if changes else qp,
+            pre_id,
+            p_from_pre,
+            new_pre,
+        )
+
+    def alive(self) -> bool:
+        return self.process.is_alive()
+
+    def exit_description(self) -> str:
+        self.process.join(timeout=1.0)
+        code = self.process.exitcode
+        if code is None:
+            return "still running"
+        if code < 0:
+            try:
+                return f"killed by signal {signal.Signals(-code).name}"
+            except ValueError:
+                return f"killed by signal {-code}"
+        return f"exit code {code}"
+
+    def kill(self) -> None:
+        proc = self.process
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(timeout=1.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=5.0)
+        else:
+            proc.join(timeout=1.0)
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+        try:
+            proc.close()
+        except ValueError:
+            pass
+
+    def close(self, timeout: float = 2.0) -> None:
+        try:
+            if self.process.is_alive():
+                self.conn.send(("close",))
+                self.process.join(timeout=timeout)
+        except (OSError, ValueError, BrokenPipeError):
+            pass
+        self.kill()
+
+
+def _finalize(holder: dict[str, Any]) -> None:
+    worker = holder.get("worker")
+    if worker is not None:
+        holder["worker"] = None
+        worker.close()
+
+
+class IsolatedAdapter:
+    """An adapter running in a worker process, with a time limit per solve.
+
+    Parameters
+    ----------
+    factory_spec : a registered backend name (``"osqp"``) or a
+        ``"module:function"`` user callable, as for
+        :func:`walkqp.backends.make_adapter`.
+    variant, settings_profile, extra_settings : as for ``make_adapter``.
+    time_limit : per-solve time limit in seconds (default
+        :data:`DEFAULT_TIME_LIMIT`); also passed to the adapter.
+    margin_s : slack added to ``time_limit * repeats`` for IPC and start-up.
+    startup_timeout_s : time allowed to start a worker and build the adapter.
+    start_method : multiprocessing start method (default
+        :func:`default_start_method`).
+
+    Raises
+    ------
+    KeyError, ValueError, ImportError
+        As ``make_adapter`` would, raised when the first worker is started
+        (in the constructor).
+    """
+
+    def __init__(
+        self,
+        factory_spec: str,
+        variant: str = "cold",
+        settings_profile: str = "default",
+        time_limit: float | None = None,
+        extra_settings: dict[str, Any] | None = None,
+        *,
+        margin_s: float = 2.0,
+        startup_timeout_s: float = 120.0,
+        start_method: str | None = None,
+    ) -> None:
+        self.factory_spec = factory_spec
+        self.backend = factory_spec
+        self.variant = variant
+        self.settings_profile = settings_profile
+        self.time_limit = DEFAULT_TIME_LIMIT if time_limit is None else float(time_limit)
+        self.extra_settings = dict(extra_settings or {})
+        self.margin_s = float(margin_s)
+        self.startup_timeout_s = float(startup_timeout_s)
+        self.start_method = start_method or default_start_method()
+        self.restarts = 0
+        self._ctx = mp.get_context(self.start_method)
+        if self.start_method == "forkserver":
+            global _USED_FORKSERVER
+            _USED_FORKSERVER = True
+            self._set_preload()
+        self._holder: dict[str, Any] = {"worker": None}
+        self._finalizer = weakref.finalize(self, _finalize, self._holder)
+        self._pending_restart_note = False
+        self._start()
+
+    # -- worker management -------------------------------------------------
+
+    def _set_preload(self) -> None:
+        try:
+            from multiprocessing import forkserver
+
+            if getattr(forkserver._forkserver, "_forkserver_pid", None) is None:
+                self._ctx.set_forkserver_preload(_PRELOAD)
+        except Exception:  # noqa: BLE001 - preload is an optimisation only
+            pass
+
+    def _start(self) -> _Worker:
+        args = (
+            self.factory_spec,
+            self.variant,
+            self.settings_profile,
+            self.time_limit,
+            self.extra_settings,
+            list(sys.path),
+        )
+        worker = _Worker(self._ctx, args, self.startup_timeout_s)
+        self._holder["worker"] = worker
+        return worker
+
+    @property
+    def _worker(self) -> _Worker | None:
+        return self._holder["worker"]
+
+    def _ensure_worker(self) -> _Worker:
+        worker = self._worker
+        if worker is None or not worker.alive():
+            if worker is not None:
+                worker.kill()
+                self._holder["worker"] = None
+            worker = self._start()
+            self.restarts += 1
+            self._pending_restart_note = True
+        return worker
+
+    def _drop_worker(self) -> None:
+        worker = self._worker
+        self._holder["worker"] = None
+        if worker is not None:
+            worker.kill()
+
+    @property
+    def pid(self) -> int | None:
+        """Process id of the current worker (None when there is none)."""
+        worker = self._worker
+        return None if worker is None else worker.process.pid
+
+    # -- adapter protocol ----------------------------------------------------
+
+    def solve_many(
+        self,
+        qp: WindowQP,
+        previous: SolveOutcome | None,
+        previous_qp: WindowQP | None,
+        repeats: int = 1,
+        budget: float = math.inf,
+    ) -> list[SolveOutcome]:
+        """Solve ``qp`` up to ``repeats`` times in the worker; see the module docstring.
+
+        The worker stops repeating once the solve times add up to more than
+        ``budget`` seconds, or after a failed solve, so fewer outcomes than
+        ``repeats`` may come back (each repeat still counts in the deadline).
+        """
+        repeats = max(1, int(repeats))
+        try:
+            worker = self._ensure_worker()
+        except Exception as exc:  # noqa: BLE001
+            return [
+                SolveOutcome.failure("error", f"cannot start worker: {exc}") for _ in range(repeats)
+            ]
+        qp_enc = worker.encode(qp)
+        prev_enc = worker.encode(previous_qp)
+        t_start = time.monotonic()
+        deadline = t_start + self.time_limit * repeats + self.margin_s
+        outcomes: list[SolveOutcome] = []
+        failure: tuple[str, str] | None = None
+        try:
+            worker.conn.send(("solve", qp_enc, previous, prev_enc, repeats, budget))
+        except (OSError, ValueError, BrokenPipeError) as exc:
+            failure = ("crash", f"worker pipe broken: {exc}")
+        t_last = time.monotonic()
+        while failure is None:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not worker.conn.poll(max(0.0, remaining)):
+                failure = (
+                    "timeout",
+                    f"no answer within {self.time_limit * repeats + self.margin_s:.3g} s "
+                    f"(time_limit={self.time_limit:g} s x {repeats} + margin {self.margin_s:g} s); "
+                    "worker killed",
+                )
+                break
+            try:
+                msg = worker.conn.recv()
+            except (EOFError, OSError):
+                failure = ("crash", f"worker died ({worker.exit_description()})")
+                break
+            if msg[0] == "outcome":
+                outcomes.append(msg[1])
+                t_last = time.monotonic()
+            elif msg[0] == "done":
+                break
+        ipc_wall = time.monotonic() - t_start
+        if failure is not None:
+            status, reason = failure
+            elapsed = time.monotonic() - t_last
+            self._drop_worker()
+            while len(outcomes) < repeats:
+                out = SolveOutcome.failure(status, reason, solve_s=elapsed, wall_s=elapsed)
+                out.info["persistent_state_lost"] = True
+                outcomes.append(out)
+        if self._pending_restart_note and outcomes:
+            outcomes[0].info["worker_restarted"] = True
+            outcomes[0].info["note"] = (
+                "fresh worker after a timeout/crash: persistent solver state was lost"
+            )
+            self._pending_restart_note = False
+        for out in outcomes:
+            out.info["ipc_wall_s"] = ipc_wall
+        return outcomes
+
+    def solve(
+        self, qp: WindowQP, previous: SolveOutcome | None, previous_qp: WindowQP | None
+    ) -> SolveOutcome:
+        """One solve (``solve_many`` with one repeat)."""
+        return self.solve_many(qp, previous, previous_qp, 1)[0]
+
+    def _request(self, msg: tuple) -> str | None:
+        """Send a commit/reset and wait for its ack; a dead worker is dropped."""
+        worker = self._worker
+        if worker is None or not worker.alive():
+            return "no live worker"
+        try:
+            worker.conn.send(msg)
+            if not worker.conn.poll(self.time_limit + self.margin_s):
+                self._drop_worker()
+                return "worker did not acknowledge; killed"
+            reply = worker.conn.recv()
+        except (EOFError, OSError, ValueError, BrokenPipeError) as exc:
+            self._drop_worker()
+            return f"worker died: {exc}"
+        return reply[1]
+
+    def commit(self, qp: WindowQP, outcome: SolveOutcome) -> None:
+        """Forward the committed outcome to the worker's adapter."""
+        worker = self._worker
+        if worker is None or not worker.alive():
+            return  # the next solve starts a fresh worker (state lost, noted there)
+        self._request(("commit", worker.encode(qp), outcome))
+
+    def reset(self) -> None:
+        """Start of a new sequence: reset the worker's adapter."""
+        worker = self._worker
+        if worker is None or not worker.alive():
+            self._pending_restart_note = False
+            return
+        self._request(("reset",))
+        self._pending_restart_note = False
+
+    def close(self) -> None:
+        """Stop the worker (idempotent)."""
+        self._finalizer()
+
+    def __enter__(self) -> IsolatedAdapter:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (
+            f"IsolatedAdapter({self.factory_spec!r}, variant={self.variant!r}, "
+            f"settings_profile={self.settings_profile!r}, time_limit={self.time_limit:g})"
+        )

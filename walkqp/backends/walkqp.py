@@ -1,0 +1,199 @@
+"""The home-grown solver as a benchmark backend: ``walkqp`` with four variants.
+
+- ``cold``: W0 empty, U0 from the polygon midpoints (eq. 14 with no guess);
+- ``guess``: the paper's hot start, W0 = the guess of Section III-C slid from
+  the previous window's final working set, U0 placed on the guessed
+  constraints (III-D); after a solve stopped by a limit, its working set (the
+  estimate A_c-est of III-C) is what slides on;
+- ``oracle``: W0 = the true optimal active set of the window (found by an
+  untimed exact quadprog solve), U0 on it: the lower bound of any guess;
+- ``floor``: not a QP solver but the floor of any primal method: one bare
+  equality-constrained solve on the true active set with the precomputed
+  inverse Hessian, ``x = xu - H^-1 C' (C H^-1 C')^-1 (C xu - d)`` with
+  ``xu = -H^-1 g`` (what solving (12) s.t. (13) costs once the active set is
+  known, Section III-C).  It is :func:`walkqp.solver.equality.solve_equality`, the
+  very kernel the other variants' first iteration runs, so the ratio
+  oracle / floor measures what the method adds to it (checking all rows and
+  the multipliers), not a difference of implementation.
+
+Every variant reuses what is precomputed once per sampling sequence
+(``qp.precomputed``: the Cholesky factor L of the Hessian, L^-1 and H^-1).
+The timed region covers what an on-line controller would run: the guess, the
+first subproblem on it and, only when that is not already optimal, the
+feasible point and the rest of the primal method.  The first step from any
+feasible point on the guessed rows goes to the same subproblem solution, so
+when that solution is optimal (feasible, multipliers >= 0) the point would
+change nothing and is not built (:func:`walkqp.solver.equality.solve_working_set`).
+If the initial point is infeasible (it cannot be for a well-formed window,
+but a caller may pass anything) or the solver refuses it, the variant falls
+back to a cold start and says so in the outcome's ``reason``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from walkqp.backends.contract import SolveOutcome
+from walkqp.mpc.closedloop import quadprog_solver
+from walkqp.mpc.qp import WindowQP
+from walkqp.solver import solve_active_set, solve_equality, solve_working_set
+from walkqp.solver.hotstart import feasible_point, guess_active_set
+
+VARIANTS = ("cold", "guess", "oracle", "floor")
+_PROFILES = {
+    "high_accuracy": {"feas_tol": 1e-9, "dual_tol": 1e-10},
+    "default": {"feas_tol": 1e-9, "dual_tol": 1e-10},
+}
+
+
+class HomegrownAdapter:
+    """Adapter of :func:`walkqp.solver.activeset.solve_active_set` with the paper's hot start."""
+
+    backend = "walkqp"
+
+    def __init__(
+        self,
+        variant: str,
+        settings: dict[str, Any] | None = None,
+        settings_profile: str = "high_accuracy",
+    ) -> None:
+        if variant not in VARIANTS:
+            raise ValueError(f"walkqp has no variant {variant!r} (valid: {', '.join(VARIANTS)})")
+        self.variant = variant
+        self.settings_profile = settings_profile
+        opts = dict(_PROFILES.get(settings_profile, {}))
+        opts.update(settings or {})
+        self.max_iter = int(opts.pop("max_iter", 1000))
+        self.time_limit = opts.pop("time_limit", None)
+        self.options = opts
+        self._feas_tol = float(opts.get("feas_tol", 1e-9))
+        self._dual_tol = float(opts.get("dual_tol", 1e-10))
+        self._oracle: dict[int, np.ndarray] = {}
+
+    def reset(self) -> None:
+        self._oracle.clear()
+
+    def _oracle_set(self, qp: WindowQP) -> np.ndarray:
+        key = id(qp)
+        if key not in self._oracle:
+            ref = quadprog_solver(qp)
+            self._oracle.clear()
+            act = ref.active if ref.active is not None else ()
+            self._oracle[key] = np.unique(np.asarray(act, dtype=np.intp))
+        return self._oracle[key]
+
+    def _floor(self, qp: WindowQP) -> SolveOutcome:
+        """The bare equality-constrained solve on the true active set (eq. 13)."""
+        wall0 = time.perf_counter_ns()
+        act = self._oracle_set(qp)
+        Hinv = qp.precomputed.Hinv
+        t0 = time.perf_counter_ns()
+        sol = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, act, Hinv)
+        if sol is None:
+            t1 = time.perf_counter_ns()
+            return SolveOutcome.failure(
+                "singular",
+                "the reference active set has dependent rows: C H^-1 C' is not positive definite",
+                solve_s=(t1 - t0) * 1e-9,
+                wall_s=(t1 - wall0) * 1e-9,
+            )
+        x, lam, _ = sol
+        p = qp.n_eq
+        z = np.zeros(qp.n_ineq)
+        z[act] = lam[p:]
+        t1 = time.perf_counter_ns()
+        return SolveOutcome(
+            x=x, y=lam[:p] if p else None, z=z, status="optimal", found=True,
+            solve_s=(t1 - t0) * 1e-9, build_s=None, wall_s=(time.perf_counter_ns() - wall0) * 1e-9,
+            iterations=1, active_set_changes=0, n_active=int(len(act)), working_set=np.asarray(act, dtype=int),
+        )  # fmt: skip
+
+    def solve(
+        self, qp: WindowQP, previous: SolveOutcome | None, previous_qp: WindowQP | None
+    ) -> SolveOutcome:
+        if self.variant == "floor":
+            return self._floor(qp)
+        wall0 = time.perf_counter_ns()
+        geo = qp.geometry
+        oracle = self._oracle_set(qp) if self.variant == "oracle" else None
+        prev_ws = None
+        if (
+            self.variant == "guess"
+            and previous is not None
+            and previous_qp is not None
+            and previous.working_set is not None
+        ):
+            prev_ws = previous.working_set
+        note = ""
+        t0 = time.perf_counter_ns()
+        if self.variant == "guess" and prev_ws is not None:
+            rows = guess_active_set(previous_qp, prev_ws, qp, geo)
+        elif self.variant == "oracle":
+            rows = oracle
+        else:
+            rows = np.zeros(0, dtype=int)
+        kept = rows
+        # the first subproblem on the guess: when it is optimal the feasible point
+        # (III-D) would change nothing (see :func:`solve_working_set`) and is not built
+        res = solve_working_set(
+            qp.q, qp.G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=qp.precomputed.Hinv,
+            feas_tol=self._feas_tol, dual_tol=self._dual_tol,
+        )  # fmt: skip
+        if res is None:
+            x0, kept = feasible_point(qp, rows, geo)
+            res = self._run(qp, x0, kept)
+        if res.status == "infeasible_start" and len(kept):
+            note = "fallback: the guessed initial point was infeasible, cold start"
+            x0, kept = feasible_point(qp, np.zeros(0, dtype=int), geo)
+            res = self._run(qp, x0, kept)
+        t1 = time.perf_counter_ns()
+        if self.variant == "guess" and prev_ws is None:
+            note = note or "no previous working set: cold start"
+        if len(kept) < len(rows):
+            note = (
+                (note + "; " if note else "")
+                + f"{len(rows) - len(kept)} guessed rows could not be active together at U0 and were dropped"
+            )
+        found = res.status == "optimal"
+        return SolveOutcome(
+            x=res.x,
+            y=res.y,
+            z=res.z,
+            status=res.status,
+            found=found,
+            solve_s=(t1 - t0) * 1e-9,
+            build_s=None,
+            wall_s=(time.perf_counter_ns() - wall0) * 1e-9,
+            iterations=res.iterations,
+            active_set_changes=res.added + res.removed,
+            n_active=int(len(res.working_set)),
+            working_set=np.asarray(res.working_set, dtype=int),
+            reason=note,
+        )
+
+    def _run(self, qp: WindowQP, x0: np.ndarray, kept: np.ndarray):
+        """The primal active-set solve from ``x0`` and ``kept``, with the precomputed factors."""
+        return solve_active_set(
+            None, qp.q, qp.G, qp.h, qp.A, qp.b, x0=x0, working_set=kept, chol=qp.chol,
+            chol_inv=qp.precomputed.chol_inv, max_iter=self.max_iter, time_limit=self.time_limit, **self.options,
+        )  # fmt: skip
+
+    def commit(self, qp: WindowQP, outcome: SolveOutcome) -> None:
+        """Nothing to keep: the guess reads the previous outcome's working set."""
+
+
+def make_adapter(variant: str, settings: dict[str, Any] | None = None) -> HomegrownAdapter:
+    """Factory registered as backend ``walkqp`` (see :mod:`walkqp.backends`).
+
+    ``settings`` may hold ``settings_profile`` and ``time_limit`` (the
+    registry's reserved keys), ``max_iter`` and the solver tolerances
+    ``feas_tol``, ``dual_tol``, ``dep_tol``.
+    """
+    opts = dict(settings or {})
+    profile = opts.pop("settings_profile", None) or "high_accuracy"
+    if opts.get("time_limit") is None:
+        opts.pop("time_limit", None)
+    return HomegrownAdapter(variant, opts, profile)

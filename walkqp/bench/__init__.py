@@ -1,0 +1,20 @@
+"""Stage 4 of the data flow: the benchmark, from window QPs and adapters to rows and tables.
+
+=================  ==========================================================
+module             what it holds
+=================  ==========================================================
+``plan``           the combinations of a solver set, the run's options
+``solving``        calling an adapter: repeats, in process or isolated
+``replay``         the reference windows fed in order to every combination
+``rollouts``       closed loop per backend: each drives its own rollout
+``rows``           one row per solve, the summary per combination
+``journal``        the incremental, resumable journal of rows
+``runner``         :func:`run_scenario`: one scenario, every combination, its tables
+``environment``    the machine a run ran on, one-thread BLAS
+``metrics``        accuracy of a solution against the exact one
+``solversets``     solver-set TOML files
+``export``         a rollout as files (qpbenchmark's Parquet layout)
+``files``          atomic writes
+``progress``       the progress bar
+=================  ==========================================================
+"""

@@ -1,0 +1,59 @@
+"""The run's journal: rows appended as they come, so an interrupted run loses at most one window.
+
+Output (atomic, incremental): rows are appended to
+``<out>/<scenario>/windows.partial.csv`` as they come (an interrupted run
+loses at most the window in flight); at the end the full table
+``windows.csv`` and ``summary.csv`` are written atomically and the journal is
+removed.  ``resume=True`` skips the rows the journal already has; a warm or
+hot chain interrupted mid-sequence restarts cold at the first missing window
+(and the row says so).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from walkqp.bench.rows import COLUMNS
+
+
+class Journal:
+    """Append-only CSV of finished rows (the crash-safe part of a run)."""
+
+    def __init__(self, path: Path, resume: bool) -> None:
+        self.path = path
+        self.done: set[tuple[str, str, str, int]] = set()
+        self.rows: list[dict[str, Any]] = []
+        if resume and path.exists() and path.stat().st_size > 0:
+            try:
+                old = pd.read_csv(path)
+            except Exception:  # noqa: BLE001 - a torn last line: keep what parses
+                old = pd.read_csv(path, on_bad_lines="skip", engine="python")
+            old = old.dropna(subset=["window"])
+            self.rows = old.to_dict("records")
+            self.done = {
+                (r["backend"], r["variant"], r["settings"], int(r["window"])) for r in self.rows
+            }
+        elif path.exists():
+            path.unlink()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        new = not path.exists() or path.stat().st_size == 0
+        self._fh = open(path, "a", newline="")  # noqa: SIM115 - kept open for the run
+        self._writer = csv.writer(self._fh)
+        if new:
+            self._writer.writerow(COLUMNS)
+            self._fh.flush()
+
+    def add(self, row: dict[str, Any]) -> None:
+        self._writer.writerow(
+            ["" if isinstance(v, float) and math.isnan(v) else v for v in (row[c] for c in COLUMNS)]
+        )
+        self._fh.flush()
+        self.rows.append(row)
+
+    def close(self) -> None:
+        self._fh.close()

@@ -1,0 +1,96 @@
+"""What a run does: the (backend, variant, settings) combinations of a solver set and the run's options."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from walkqp import backends
+from walkqp.bench.solversets import SolverSet
+
+
+@dataclass(frozen=True)
+class Combination:
+    """One (backend, variant, settings profile) to run, with extra settings."""
+
+    backend: str
+    variant: str
+    settings: str
+    extra: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+
+    @property
+    def key(self) -> tuple[str, str, str]:
+        return (self.backend, self.variant, self.settings)
+
+
+@dataclass
+class RunConfig:
+    """What a run does besides the scenario and solver set."""
+
+    settings: Sequence[str] = ("high_accuracy", "default")
+    repeat: int = 5
+    repeat_budget_s: float = 0.01
+    windows: Sequence[int] | None = None
+    mode: str = "replay"
+    time_limit: float = 1.0
+    resume: bool = False
+    progress: bool = True
+    isolate: bool = True
+    jobs: int = 1
+
+
+def expand(solver_set: SolverSet, settings: Iterable[str]) -> tuple[list[Combination], list[str]]:
+    """The combinations a solver set asks for, and a note per skipped one.
+
+    ``backend = "*"`` means every installed qpsolvers backend; a variant the
+    backend does not have is skipped silently for ``*`` and with a note
+    otherwise; a backend that is not installed is skipped with a note.
+    """
+    available = set(backends.available())
+    _, skipped = backends.list_backends()
+    why = {(b, v): r for b, v, r in skipped}
+    combos: list[Combination] = []
+    notes: list[str] = []
+    seen: set[tuple[str, str, str]] = set()
+    for entry in solver_set.entries:
+        if entry.callable:
+            names = [entry.callable]
+        elif entry.backend == "*":
+            names = [b for b in backends.QPSOLVERS_BACKENDS]
+        else:
+            names = [backends._ALIASES.get(entry.backend, entry.backend)]
+            known = {b for b, _ in backends._REGISTRY}
+            if names[0] not in known:
+                raise KeyError(
+                    f"{solver_set.source}: unknown backend {entry.backend!r}; valid backends: {', '.join(sorted(known))}"
+                )
+        for name in names:
+            for v in entry.variants:
+                if entry.callable:
+                    pairs_ok = True
+                else:
+                    if (name, v) not in backends._REGISTRY:
+                        if entry.backend != "*":
+                            raise ValueError(
+                                f"{solver_set.source}: backend {name!r} has no variant {v!r}; valid variants: {', '.join(backends.variants(name))}"
+                            )
+                        continue
+                    pairs_ok = (name, v) in available
+                if not pairs_ok:
+                    notes.append(f"skipped {name} ({v}): {why.get((name, v), 'not installed')}")
+                    continue
+                for s in settings:
+                    c = Combination(
+                        name if not entry.callable else entry.backend,
+                        v,
+                        s,
+                        {
+                            **entry.settings,
+                            **({"callable": entry.callable} if entry.callable else {}),
+                        },
+                    )
+                    if c.key not in seen:
+                        seen.add(c.key)
+                        combos.append(c)
+    return combos, list(dict.fromkeys(notes))

@@ -1,0 +1,174 @@
+"""Replay: the reference rollout's windows fed in order to every combination.
+
+Replay mode (default): the reference rollout's windows (quadprog, exact) are
+fed, identical and in window order, to every (backend, variant, settings)
+combination, so warm and hot starts see a real MPC sequence.  The variants
+and settings of one backend go through the windows together (window-major),
+so their times are taken side by side; backends one after another.  Each window is
+solved ``repeat`` times with the same starting state (adapters are repeatable,
+see :mod:`walkqp.backends`); the rows keep the median and the minimum.  A
+repeat budget (10 ms of solve time per window by default) stops repeating a
+slow backend early: a 1 ms solve gets its 5 repeats, a 20 ms solve one (the
+row says how many repeats it got).  A solve slower than the time limit is a
+failure even when it found the solution (qpbenchmark's runtime rule).
+
+The first replayed window is preceded by an untimed, unrecorded solve of the
+window before it (for window 0, the last settling window), so warm and hot
+starts of the first window have a previous window as every later one does.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from walkqp.bench.journal import Journal
+from walkqp.bench.plan import Combination, RunConfig
+from walkqp.bench.progress import _progress
+from walkqp.bench.rows import make_row
+from walkqp.bench.solving import open_adapter
+from walkqp.mpc.closedloop import Rollout
+from walkqp.mpc.qp import WindowQP
+from walkqp.mpc.scenario import Scenario
+
+
+def _window_before(ro: Rollout, index: int) -> Any:
+    """The window before recorded window ``index`` (the last settling one for 0)."""
+    w = (
+        ro.prime
+        if index == 0
+        else (ro.windows[index - 1] if 0 < index <= len(ro.windows) else None)
+    )
+    return w if w is not None and w.x is not None and w.qp is not None else None
+
+
+def replay(
+    sc: Scenario, ro: Rollout, combos: Sequence[Combination], cfg: RunConfig, journal: Journal
+) -> None:
+    """Feed the reference windows to every combination (replay mode).
+
+    Combinations are grouped by backend.  Within a group (a backend's
+    variants and settings profiles) the order is window-major: every member
+    solves window i (its repeats back to back) before any solves window
+    i + 1, each with its own warm/hot chain, so the times of a backend's
+    variants are taken side by side: on a shared machine whose speed drifts
+    over seconds, guess / oracle / floor or hot / cold are paired per window.
+    Groups run one after another, or ``cfg.jobs`` at a time, each member in
+    its own worker process (the home-grown solver too when ``jobs`` > 1, so
+    every entry is timed under the same conditions).  Between two windows a
+    worker waits only for its few siblings; a backend with a large workspace
+    still starts each window with colder caches than it would running alone.
+    Rows are journaled as they come.
+    """
+    records = [w for w in ro.windows if w.x is not None]
+    if cfg.windows is not None:
+        wanted = set(cfg.windows)
+        records = [w for w in records if w.qp.index in wanted]
+    bar = _progress(len(records) * len(combos), sc.name, cfg.progress)
+    lock = threading.Lock()
+
+    def add(row: dict[str, Any]) -> None:
+        with lock:
+            journal.add(row)
+            if bar is not None:
+                bar.update(1)
+
+    def skip() -> None:
+        if bar is not None:
+            with lock:
+                bar.update(1)
+
+    groups: dict[str, list[Combination]] = {}
+    for c in combos:
+        groups.setdefault(c.backend, []).append(c)
+    before = _window_before(ro, records[0].qp.index) if records else None
+
+    def run(group: list[Combination]) -> None:
+        chains: list[_Chain] = []
+        try:
+            for combo in group:
+                chains.append(_Chain(ro, combo, cfg, sc.name, journal.done, add, skip))
+            for ch in chains:
+                ch.prime(before)
+            for w in records:
+                for ch in chains:
+                    ch.step(w)
+        finally:
+            for ch in chains:
+                ch.close()
+
+    try:
+        if cfg.jobs <= 1:
+            for group in groups.values():
+                run(group)
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
+                for f in [pool.submit(run, g) for g in groups.values()]:
+                    f.result()
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+class _Chain:
+    """One combination's pass through the replayed windows, one window per call."""
+
+    def __init__(
+        self,
+        ro: Rollout,
+        combo: Combination,
+        cfg: RunConfig,
+        sc_name: str,
+        done: set[tuple[str, str, str, int]],
+        add: Callable[[dict[str, Any]], None],
+        skip: Callable[[], None],
+    ) -> None:
+        self.combo, self.cfg, self.sc_name = combo, cfg, sc_name
+        self.done, self.add, self.skip = done, add, skip
+        self.runner = open_adapter(combo, cfg)
+        self.runner.reset()
+        self.prev: Any = None
+        self.prev_qp: WindowQP | None = None
+        self.chain_broken = False
+
+    def prime(self, before: Any) -> None:
+        """An untimed, unrecorded solve of the window before the first one.
+
+        Warm and hot starts of the first window then have a previous window,
+        like every other.
+        """
+        if before is None:
+            return
+        first = self.runner.solve_many(before.qp, None, None, 1, 0.0)[-1]
+        self.runner.commit(before.qp, first)
+        self.prev, self.prev_qp = (first, before.qp) if first.found else (None, None)
+
+    def step(self, w: Any) -> None:
+        """Solve window ``w`` (``repeat`` times) and record its row."""
+        combo, cfg = self.combo, self.cfg
+        if (combo.backend, combo.variant, combo.settings, w.qp.index) in self.done:
+            self.chain_broken = True
+            self.prev = self.prev_qp = None
+            self.skip()
+            return
+        note = (
+            "resumed: warm/hot chain restarted here"
+            if self.chain_broken and combo.variant != "cold"
+            else ""
+        )
+        self.chain_broken = False
+        if self.prev_qp is not None and self.prev_qp.index != w.qp.index - 1:
+            self.prev = self.prev_qp = None  # a subset with a gap: no previous window
+        outs = self.runner.solve_many(
+            w.qp, self.prev, self.prev_qp, cfg.repeat, cfg.repeat_budget_s
+        )
+        out = outs[-1]
+        self.runner.commit(w.qp, out)
+        self.add(make_row(self.sc_name, w.qp, combo, outs, w.x, "replay", note, cfg.time_limit))
+        self.prev, self.prev_qp = (out, w.qp) if out.found else (None, None)
+
+    def close(self) -> None:
+        self.runner.close()

@@ -1,0 +1,180 @@
+"""One row per solve (``windows.csv``) and the summary per combination (``summary.csv``).
+
+A row keeps the median and the minimum of the repeats' solve times; a solve
+slower than the time limit is a failure even when it found the solution
+(qpbenchmark's runtime rule).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from walkqp.bench.metrics import evaluate
+from walkqp.bench.plan import Combination
+from walkqp.mpc.qp import WindowQP
+
+COLUMNS = [
+    "scenario",
+    "window",
+    "backend",
+    "variant",
+    "settings",
+    "status",
+    "found",
+    "success",
+    "time_median_s",
+    "time_min_s",
+    "wall_s",
+    "build_s",
+    "iterations",
+    "active_set_changes",
+    "n_active",
+    "objective",
+    "objective_error",
+    "primal_residual",
+    "dual_residual",
+    "duality_gap",
+    "zmp_violation_m",
+    "mode",
+    "repeats",
+    "reason",
+]
+
+
+SUMMARY_COLUMNS = [
+    "backend",
+    "variant",
+    "settings",
+    "n_windows",
+    "success_rate",
+    "time_median_s",
+    "time_p95_s",
+    "time_max_s",
+    "time_shgeom_s",
+    "iterations_mean",
+    "iterations_max",
+    "objective_error_max",
+]
+
+
+#: Shift of the shifted geometric mean of solve times, in seconds.  qpbenchmark
+#: uses 10 s for problems that take seconds; here solves take 10 us to 10 ms, and
+#: a 10 s shift would turn the mean into an arithmetic one.  10 us is the order of
+#: the fastest solves: ratios above it count geometrically, noise below it does not.
+SHGEOM_SHIFT_S = 1e-5
+
+
+# ------------------------------------------------------------------ rows
+
+
+def _median(values: list[float]) -> float:
+    vals = [v for v in values if math.isfinite(v)]
+    return float(np.median(vals)) if vals else math.nan
+
+
+def make_row(
+    sc_name: str,
+    qp: WindowQP,
+    combo: Combination,
+    outs: list[Any],
+    ref_x: np.ndarray | None,
+    mode: str,
+    note: str = "",
+    time_limit: float = math.inf,
+) -> dict[str, Any]:
+    """One table row from the repeated outcomes of a window (the last is kept).
+
+    A solve whose median time exceeds ``time_limit`` is not a success
+    (qpbenchmark's runtime rule), even if the backend found the solution: its
+    status becomes ``time_limit`` and the reason says how long it took.
+    """
+    out = outs[-1]
+    m = evaluate(qp, out, ref_x, settings_profile=combo.settings) if out.x is not None else None
+    reason = "; ".join(r for r in (out.reason, note) if r)
+    times = [o.solve_s for o in outs]
+    status, success = out.status, bool(m.success) if m is not None else False
+    t_med = _median(times)
+    if out.found and math.isfinite(t_med) and t_med > time_limit:
+        reason = "; ".join(
+            r
+            for r in (
+                f"solved in {t_med:.3g} s, over the {time_limit:g} s time limit ({status})",
+                reason,
+            )
+            if r
+        )
+        status, success = "time_limit", False
+    return {
+        "scenario": sc_name,
+        "window": qp.index,
+        "backend": combo.backend,
+        "variant": combo.variant,
+        "settings": combo.settings,
+        "status": status,
+        "found": bool(out.found and out.x is not None),
+        "success": success,
+        "time_median_s": t_med,
+        "time_min_s": float(np.nanmin(times)) if any(math.isfinite(t) for t in times) else math.nan,
+        "wall_s": _median([o.wall_s for o in outs]),
+        "build_s": _median([o.build_s for o in outs if o.build_s is not None])
+        if any(o.build_s is not None for o in outs)
+        else math.nan,
+        "iterations": out.iterations if out.iterations is not None else math.nan,
+        "active_set_changes": out.active_set_changes
+        if out.active_set_changes is not None
+        else math.nan,
+        "n_active": out.n_active if out.n_active is not None else math.nan,
+        "objective": m.objective if m else math.nan,
+        "objective_error": m.objective_error if m else math.nan,
+        "primal_residual": m.primal_residual if m else math.nan,
+        "dual_residual": m.dual_residual if m else math.nan,
+        "duality_gap": m.duality_gap if m else math.nan,
+        "zmp_violation_m": m.zmp_violation_m if m else math.nan,
+        "mode": mode,
+        "repeats": len(outs),
+        "reason": reason,
+    }
+
+
+def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
+    """Per (backend, variant, settings): success, time statistics, iterations.
+
+    Times are the per-window medians over repeats.  ``time_shgeom_s`` is the
+    shifted geometric mean ``exp(mean(log(t + s))) - s`` with s =
+    :data:`SHGEOM_SHIFT_S`, a failed window counting as ``time_limit`` (as
+    qpbenchmark counts failures at its time limit).  Median, p95 and max are
+    over the successful windows.
+    """
+    rows = []
+    if df.empty:
+        return pd.DataFrame(columns=SUMMARY_COLUMNS)
+    for (b, v, s), g in df.groupby(["backend", "variant", "settings"], sort=False):
+        ok = g[g["success"].astype(bool)]
+        t_ok = ok["time_median_s"].astype(float)
+        t_all = np.where(g["success"].astype(bool), g["time_median_s"].astype(float), time_limit)
+        t_all = np.where(np.isfinite(t_all), t_all, time_limit)
+        it = pd.to_numeric(g["iterations"], errors="coerce")
+        err = pd.to_numeric(g["objective_error"], errors="coerce")
+        rows.append(
+            {
+                "backend": b,
+                "variant": v,
+                "settings": s,
+                "n_windows": len(g),
+                "success_rate": float(g["success"].astype(bool).mean()),
+                "time_median_s": float(t_ok.median()) if len(t_ok) else math.nan,
+                "time_p95_s": float(t_ok.quantile(0.95)) if len(t_ok) else math.nan,
+                "time_max_s": float(t_ok.max()) if len(t_ok) else math.nan,
+                "time_shgeom_s": float(
+                    np.exp(np.mean(np.log(t_all + SHGEOM_SHIFT_S))) - SHGEOM_SHIFT_S
+                ),
+                "iterations_mean": float(it.mean()) if it.notna().any() else math.nan,
+                "iterations_max": float(it.max()) if it.notna().any() else math.nan,
+                "objective_error_max": float(err.max()) if err.notna().any() else math.nan,
+            }
+        )
+    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)

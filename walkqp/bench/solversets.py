@@ -1,0 +1,130 @@
+"""Solver sets: TOML files naming which backends and variants a run compares.
+
+A solver set (``solvers/NAME.toml``)::
+
+    name = "mine"
+    description = "..."
+    settings = ["high_accuracy", "default"]   # settings profiles to run (optional)
+
+    [[solver]]
+    backend = "osqp"                 # a registered backend, or "*" for every installed qpsolvers backend
+    variants = ["cold", "hot"]       # each run where the backend supports it
+    settings = { max_iter = 20000 }  # extra backend settings merged over the profile (optional)
+
+    [[solver]]
+    backend = "mysolver"
+    callable = "mypkg.adapters:make_adapter"   # a user backend: module:function (see walkqp.backends)
+    variants = ["cold"]
+
+An entry naming a backend that is not installed is skipped with a note.  An
+unknown key, a variant the backend does not have, or an unknown settings
+profile is refused with the list of valid names.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+SOLVERS_DIR = Path(__file__).resolve().parents[2] / "solvers"
+PROFILES = ("high_accuracy", "default")
+
+
+class SolverSetError(ValueError):
+    """A malformed solver set; the message names the file and key."""
+
+
+@dataclass(frozen=True)
+class SolverEntry:
+    """One (backend, variants) entry of a solver set."""
+
+    backend: str
+    variants: tuple[str, ...]
+    settings: dict[str, Any] = field(default_factory=dict)
+    callable: str | None = None
+
+
+@dataclass(frozen=True)
+class SolverSet:
+    name: str
+    description: str
+    settings: tuple[str, ...]
+    entries: tuple[SolverEntry, ...]
+    source: str = ""
+
+
+def builtin_solver_sets() -> list[str]:
+    return sorted(p.stem for p in SOLVERS_DIR.glob("*.toml"))
+
+
+def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
+    """Validate a solver-set mapping (see the module docstring)."""
+    top = {"name", "description", "settings", "solver"}
+    for key in data:
+        if key not in top:
+            raise SolverSetError(f"{source}: {key}: unknown key (valid: {', '.join(sorted(top))})")
+    settings = data.get("settings", list(PROFILES))
+    if not isinstance(settings, list) or not settings:
+        raise SolverSetError(f"{source}: settings: must be a non-empty list of profiles")
+    for s in settings:
+        if s not in PROFILES:
+            raise SolverSetError(
+                f"{source}: settings: unknown profile {s!r} (valid: {', '.join(PROFILES)})"
+            )
+    entries = []
+    raw = data.get("solver", [])
+    if not isinstance(raw, list) or not raw:
+        raise SolverSetError(f"{source}: solver: at least one [[solver]] table is needed")
+    allowed = {"backend", "variants", "settings", "callable"}
+    for i, e in enumerate(raw):
+        where = f"{source}: solver[{i}]"
+        if not isinstance(e, dict):
+            raise SolverSetError(f"{where}: must be a table")
+        for key in e:
+            if key not in allowed:
+                raise SolverSetError(
+                    f"{where}.{key}: unknown key (valid: {', '.join(sorted(allowed))})"
+                )
+        if not isinstance(e.get("backend"), str):
+            raise SolverSetError(f"{where}.backend: missing or not a string")
+        variants = e.get("variants", ["cold"])
+        if (
+            not isinstance(variants, list)
+            or not all(isinstance(v, str) for v in variants)
+            or not variants
+        ):
+            raise SolverSetError(f"{where}.variants: must be a non-empty list of strings")
+        extra = e.get("settings", {})
+        if not isinstance(extra, dict):
+            raise SolverSetError(f"{where}.settings: must be a table")
+        cal = e.get("callable")
+        if cal is not None and (not isinstance(cal, str) or ":" not in cal):
+            raise SolverSetError(f"{where}.callable: must be 'module:function', got {cal!r}")
+        entries.append(SolverEntry(e["backend"], tuple(variants), dict(extra), cal))
+    return SolverSet(
+        str(data.get("name", Path(source).stem)),
+        str(data.get("description", "")),
+        tuple(settings),
+        tuple(entries),
+        source,
+    )
+
+
+def load_solver_set(name_or_path: str | Path) -> SolverSet:
+    """A built-in solver set by name, or a TOML file by path."""
+    path = Path(name_or_path)
+    if not path.suffix and not path.exists():
+        path = SOLVERS_DIR / f"{name_or_path}.toml"
+        if not path.exists():
+            raise SolverSetError(
+                f"{name_or_path}: unknown solver set (built-in: {', '.join(builtin_solver_sets())})"
+            )
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SolverSetError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SolverSetError(f"{path}: {exc}") from None
+    return parse_solver_set(data, str(path))

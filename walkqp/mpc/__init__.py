@@ -1,0 +1,18 @@
+"""Stage 1 of the data flow: the walking controller (Dimitrov et al., ICRA 2008, Sec. II-III).
+
+=================  ==========================================================
+module             what it holds
+=================  ==========================================================
+``scenario``       a walking scenario (TOML), validated key by key
+``model``          the 3D LIP with piecewise-constant jerk (eq. 3-4), predictions (7-8)
+``gait``           the footstep plan and support polygons as rows (eq. 5)
+``sampling``       constant, variable (III-E.2) and fast (III-E.1) sampling schemes
+``qp``             :class:`WindowQP`, one window's QP (9)-(12) and its layout
+``window``         :class:`WindowBuilder`: the window QP from the state, with
+                   everything that depends only on the sampling precomputed
+``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows
+=================  ==========================================================
+
+Nothing here imports a solver adapter: a closed loop takes any
+``solve(qp) -> StepResult`` callable (the exact reference is quadprog).
+"""

@@ -1,0 +1,272 @@
+"""The receding-horizon loop: solve, apply the first control, measure, shift.
+
+Steps (i)-(iii) of Section II: at each control instant build the window QP
+from the measured state, solve it with any solver callable, apply the first
+jerk of each axis over one control period with the exact A_k, B_k of (3), and
+repeat.  Pushes add an instantaneous jump to the CoM velocity (and
+acceleration) before the window they belong to.
+
+For the ``fast`` scheme (III-E.1) the control period is the sub-interval dt:
+at sub-step j of a regular interval the state estimate S~_0 at the interval's
+start is obtained by integrating the measured state backwards with the j
+jerks already applied (``S~_0 = f(S_j, -U*)``, eta = 0), and those jerks are
+fixed by equality rows (16c).
+
+The formulation has no capturability constraint, so the CoM can diverge while
+every QP stays feasible: the rollout ends with status ``fall`` when the CoM's
+ground projection leaves the support polygon by more than
+``run.fall_distance``.  An infeasible QP ends it with ``infeasible``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from walkqp.mpc.gait import Timeline, build_timeline
+from walkqp.mpc.model import step, transition, zmp
+from walkqp.mpc.qp import WindowQP
+from walkqp.mpc.sampling import SamplingError, SamplingScheme
+from walkqp.mpc.scenario import Scenario
+from walkqp.mpc.window import WindowBuilder
+
+#: Columns of :attr:`Rollout.trajectory` (and of the exported trajectory.csv).
+TRAJECTORY_COLUMNS = (
+    "t",
+    "com_x",
+    "com_y",
+    "com_vx",
+    "com_vy",
+    "com_ax",
+    "com_ay",
+    "zmp_x",
+    "zmp_y",
+    "support",
+)
+
+
+@dataclass
+class StepResult:
+    """What a solver callable returns for one window."""
+
+    x: np.ndarray | None
+    status: str = "optimal"
+    active: np.ndarray | None = None
+    reason: str = ""
+
+
+WindowSolver = Callable[[WindowQP], "StepResult | np.ndarray | None"]
+
+
+def quadprog_solver(qp: WindowQP) -> StepResult:
+    """Exact dense reference solve with quadprog (Goldfarb-Idnani dual method).
+
+    quadprog solves ``min 1/2 x'Gx - a'x s.t. C'x >= b`` with the first
+    ``meq`` rows equalities, so ``C = [A; -G]'`` and ``b = [b; -h]``.
+    The active rows returned are quadprog's final active set (inequalities only).
+    """
+    import quadprog
+
+    C = -qp.G
+    bb = -qp.h
+    meq = 0
+    if qp.A is not None:
+        C = np.vstack([qp.A, C])
+        bb = np.concatenate([qp.b, bb])
+        meq = qp.A.shape[0]
+    try:
+        x, _f, _xu, _it, _lag, iact = quadprog.solve_qp(
+            qp.P, -qp.q, np.ascontiguousarray(C.T), bb, meq
+        )
+    except ValueError as exc:
+        msg = str(exc)
+        status = "infeasible" if "inconsistent" in msg else "error"
+        return StepResult(None, status, None, msg)
+    act = np.sort(iact[iact > 0] - 1 - meq)
+    return StepResult(x, "optimal", act[act >= 0].astype(int))
+
+
+@dataclass
+class WindowRecord:
+    """One recorded window of a rollout."""
+
+    qp: WindowQP
+    x: np.ndarray | None
+    status: str
+    active: np.ndarray | None
+    reason: str = ""
+
+
+@dataclass
+class Rollout:
+    """Result of a closed-loop run.
+
+    ``trajectory`` has one row per control period (settling included) with
+    columns t, com_{x,y}, com_v{x,y}, com_a{x,y}, zmp_{x,y}, support.
+    ``windows`` holds the recorded windows only (index 0 = first recorded);
+    ``prime`` is the last settling window (index -1), the one a warm or hot
+    start of window 0 would come from.
+    """
+
+    scenario: Scenario
+    timeline: Timeline
+    builder: WindowBuilder
+    windows: list[WindowRecord] = field(default_factory=list)
+    trajectory: dict[str, list] = field(default_factory=dict)
+    status: str = "complete"
+    message: str = ""
+    build_times: list[float] = field(default_factory=list)
+    prime: WindowRecord | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "complete"
+
+
+def _as_result(r: StepResult | np.ndarray | None) -> StepResult:
+    if isinstance(r, StepResult):
+        return r
+    if r is None:
+        return StepResult(None, "failed", None, "solver returned no solution")
+    return StepResult(np.asarray(r, float))
+
+
+def backward_estimate(state: np.ndarray, applied: np.ndarray, dt: float) -> np.ndarray:
+    """S~_0 = f(S_j, -U*): undo the ``applied`` (j, 2) jerks of length ``dt`` (16)."""
+    _, B = transition(dt)
+    Ainv, _ = transition(-dt)  # A(T)^-1 = A(-T): integrating backwards in time
+    s = np.array(state, float)
+    for u in applied[::-1]:
+        s = Ainv @ (s - np.multiply.outer(B, u))
+    return s
+
+
+def initial_state(builder: WindowBuilder) -> np.ndarray:
+    """At rest above the centre of the initial double support."""
+    s = np.zeros((3, 2))
+    s[0] = builder.timeline.phases[0].polygon.centre
+    return s
+
+
+def make_builder(sc: Scenario) -> WindowBuilder:
+    """Timeline, sampling scheme and window builder of a scenario."""
+    tl = build_timeline(sc)
+    return WindowBuilder(sc, tl, SamplingScheme(sc.sampling, sc.mpc.preview, tl))
+
+
+def rollout(
+    sc: Scenario,
+    solver: WindowSolver = quadprog_solver,
+    *,
+    builder: WindowBuilder | None = None,
+    keep_qps: bool = True,
+    on_window: Callable[[WindowRecord], None] | None = None,
+) -> Rollout:
+    """Run the receding-horizon loop of a scenario with ``solver``.
+
+    ``settle_windows`` windows are simulated first and not recorded; then
+    ``run.windows`` windows are recorded.  Pushes are indexed by recorded window.
+    """
+    import time
+
+    builder = builder or make_builder(sc)
+    out = Rollout(sc, builder.timeline, builder)
+    traj: dict[str, list] = {k: [] for k in TRAJECTORY_COLUMNS}
+    out.trajectory = traj
+    h, g = sc.robot.com_height, sc.robot.gravity
+    dt = sc.sampling.control_dt
+    sub = builder.scheme.substeps
+    pushes = {p.window: p for p in sc.pushes}
+    state = initial_state(builder)
+    applied = np.zeros((0, 2))
+    settle = sc.settle_windows
+
+    def record_state(t: float) -> None:
+        z = zmp(state, h, g)
+        for k, v in zip(
+            ("t", "com_x", "com_y", "com_vx", "com_vy", "com_ax", "com_ay", "zmp_x", "zmp_y"),
+            (
+                t,
+                state[0, 0],
+                state[0, 1],
+                state[1, 0],
+                state[1, 1],
+                state[2, 0],
+                state[2, 1],
+                z[0],
+                z[1],
+            ),
+            strict=True,
+        ):
+            traj[k].append(float(v))
+        traj["support"].append(builder.timeline.phase_at(t).kind)
+
+    for w in range(settle + sc.run.windows):
+        t = w * dt
+        rec = w - settle
+        if rec in pushes:
+            p = pushes[rec]
+            state = state.copy()
+            state[1] += p.velocity
+            state[2] += p.acceleration
+        j = w % sub
+        if j == 0:
+            applied = np.zeros((0, 2))
+        t0 = t - j * dt
+        name = f"{sc.name}_w{rec}"
+        c0 = time.perf_counter()
+        try:
+            if sub > 1:
+                qp = builder.build(
+                    t0,
+                    backward_estimate(state, applied, dt),
+                    index=rec,
+                    t_now=t,
+                    fixed=applied,
+                    name=name,
+                )
+            else:
+                qp = builder.build(t, state, index=rec, name=name)
+        except SamplingError as exc:
+            out.status, out.message = "infeasible", f"window {rec}: {exc}"
+            break
+        out.build_times.append(time.perf_counter() - c0)
+        record_state(t)
+        res = _as_result(solver(qp))
+        ok = res.x is not None and res.status == "optimal" and bool(np.all(np.isfinite(res.x)))
+        wr = WindowRecord(
+            qp if (keep_qps or not ok) else None,
+            res.x,
+            res.status if ok else (res.status if res.status != "optimal" else "failed"),
+            res.active,
+            res.reason,
+        )
+        if rec >= 0:
+            out.windows.append(wr)
+            if on_window is not None:
+                on_window(wr)
+        elif rec == -1:
+            out.prime = wr
+        if not ok:
+            out.status = "infeasible" if res.status == "infeasible" else "solver_error"
+            out.message = f"window {rec} (t = {t:.3f} s): {res.status}" + (
+                f": {res.reason}" if res.reason else ""
+            )
+            break
+        N = qp.layout.n_samples
+        u = np.array([res.x[j], res.x[N + j]])
+        applied = np.vstack([applied, u])
+        state = step(state, u, dt)
+        support = builder.timeline.phase_at(t + dt).polygon
+        off = float(support.distance_outside(state[0]))
+        if off > sc.run.fall_distance:
+            out.status = "fall"
+            out.message = f"window {rec} (t = {t + dt:.3f} s): the CoM is {off:.3f} m outside the support polygon"
+            if rec >= 0:
+                out.windows[-1].status = "fall"
+            break
+    else:
+        record_state((settle + sc.run.windows) * dt)
+    return out

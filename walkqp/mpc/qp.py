@@ -1,0 +1,167 @@
+"""The window QP data class: what the walking generator hands to every solver.
+
+A window QP is the problem (12) s.t. (10) of Dimitrov et al. (2008) written in
+qpsolvers' convention::
+
+    minimize    1/2 x' P x + q' x
+    subject to  G x <= h,   A x = b
+
+with ``x = U = [U^x; U^y]`` the stacked CoM jerks of both axes (2N variables).
+Besides the matrices it carries its *layout*: which sample of the preview each
+inequality row belongs to, which edge of which support polygon it is, and the
+sampling sequence {T_k}; the hot start (sliding active set, feasible initial
+point) and the reports read the layout, plain solvers ignore it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class WindowLayout:
+    """Row and sample bookkeeping of one preview window.
+
+    Attributes
+    ----------
+    intervals : (N,) float array
+        Sampling intervals T_1..T_N of the window, in seconds.
+    sample_times : (N,) float array
+        Absolute times t_k = t_0 + sum_{i<=k} T_i of the ZMP samples z_1..z_N.
+    rows_per_sample : (N,) int array
+        p^k, the number of inequality rows (polygon edges) of sample k (eq. 5).
+    row_sample : (m,) int array
+        For each inequality row, the sample index k (0-based) it constrains.
+    row_edge : (m,) int array
+        For each row, the edge index j of c_k^j in its polygon (0-based).
+    row_polygon : (m,) int array
+        For each row, the id of the support polygon (the gait phase index);
+        rows of consecutive samples with the same polygon id and edge index are
+        "the same constraint" sliding through the window (observation o1).
+    sample_phase : tuple of str
+        Support of each sample: ``"left"``, ``"right"`` or ``"double"``.
+    sample_polygon : (N,) int array
+        Polygon (phase) id of each sample.
+    n_fixed : int
+        Number of leading jerks per axis fixed by equality rows (fast
+        sampling, eq. 16c); 0 otherwise.
+    row_offsets : (N,) int array
+        First row of each sample (derived).
+    polygon_span : dict
+        Polygon id -> (first sample, last sample), in time order (derived).
+    """
+
+    intervals: np.ndarray
+    sample_times: np.ndarray
+    rows_per_sample: np.ndarray
+    row_sample: np.ndarray
+    row_edge: np.ndarray
+    row_polygon: np.ndarray
+    sample_phase: tuple[str, ...]
+    sample_polygon: np.ndarray
+    n_fixed: int = 0
+    row_offsets: np.ndarray = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
+    polygon_span: dict[int, tuple[int, int]] = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        # derived once at build time: first row of each sample, and the first and
+        # last sample of each polygon in time order (what the hot start looks up)
+        if self.row_offsets is None:
+            object.__setattr__(
+                self,
+                "row_offsets",
+                np.concatenate(([0], np.cumsum(self.rows_per_sample)[:-1])).astype(int),
+            )
+        if self.polygon_span is None:
+            poly = self.sample_polygon.tolist()
+            span: dict[int, tuple[int, int]] = {}
+            for k, p in enumerate(poly):
+                span[p] = (span[p][0], k) if p in span else (k, k)
+            object.__setattr__(self, "polygon_span", span)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.intervals.shape[0])
+
+
+@dataclass(frozen=True)
+class WindowQP:
+    """One preview window's QP, in qpsolvers' convention, with its layout.
+
+    Attributes
+    ----------
+    P, q : the Hessian H (2N x 2N, block diagonal, constant per sampling
+        sequence) and the gradient g(x_k) of eq. (12).
+    G, h : the ZMP constraints (10) as ``G U <= h`` (``G = -Ebar``,
+        ``h = ebar``).
+    A, b : equality rows (fast sampling, eq. 16c) or ``None``.
+    layout : WindowLayout
+    index : int
+        Window number in its rollout (0 = first recorded window).
+    t : float
+        Time t_0 at the start of the window, seconds.
+    state : (3, 2) array
+        CoM state [position, velocity, acceleration] x [x, y] the window starts
+        from (x_hat_k, y_hat_k of eq. 2).
+    sampling_id : int
+        Id of the sampling sequence {T_k}; windows with the same id share P,
+        its Cholesky factor and every other precomputed matrix.
+    precomputed : Any
+        The :class:`walkqp.mpc.window.SamplingData` of that sequence (Ps, Pu,
+        Pu^-1, chol(P), ...); shared, read-only.
+    geometry : Any
+        The gait's :class:`walkqp.mpc.gait.GeometryTable` (polygon edges and
+        vertices per phase) used by the hot start; shared, read-only.
+    name : str
+        ``"<scenario>_w<index>"``.
+    """
+
+    P: np.ndarray
+    q: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    A: np.ndarray | None
+    b: np.ndarray | None
+    layout: WindowLayout
+    index: int
+    t: float
+    state: np.ndarray
+    sampling_id: int
+    precomputed: Any = field(default=None, repr=False, compare=False)
+    geometry: Any = field(default=None, repr=False, compare=False)
+    name: str = ""
+
+    @property
+    def n_vars(self) -> int:
+        return int(self.P.shape[0])
+
+    @property
+    def n_ineq(self) -> int:
+        return int(self.G.shape[0])
+
+    @property
+    def n_eq(self) -> int:
+        return 0 if self.A is None else int(self.A.shape[0])
+
+    @property
+    def chol(self) -> np.ndarray | None:
+        """Lower Cholesky factor L of P (P = L L'), precomputed per sequence."""
+        return None if self.precomputed is None else self.precomputed.chol
+
+    def problem(self) -> dict[str, np.ndarray | None]:
+        """Fresh C-ordered copies of (P, q, G, h, A, b) for a solver call."""
+
+        def cp(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else np.array(a, dtype=float, order="C", copy=True)
+
+        return {
+            "P": cp(self.P),
+            "q": cp(self.q),
+            "G": cp(self.G),
+            "h": cp(self.h),
+            "A": cp(self.A),
+            "b": cp(self.b),
+        }

@@ -1,0 +1,527 @@
+"""Walking scenarios: TOML files validated into frozen data classes.
+
+A scenario holds everything one rollout needs: the robot (3D-LIP height, foot
+size), the predefined footstep plan and its timing (assumptions a1-a4 of
+Dimitrov et al. 2008), the MPC gains alpha and beta of eq. (11), the sampling
+scheme (Section III-A and III-E), the length of the run and the pushes.
+
+Every key is checked: an unknown key, a wrong type, a negative or inconsistent
+duration, a preview that is not a multiple of the sampling, or feet that
+overlap raise :class:`ScenarioError`, whose message names the file and key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+_TOL = 1e-9
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message names the file and the key."""
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        self.source, self.key = source, key
+        super().__init__(f"{source}: {key}: {message}")
+
+
+@dataclass(frozen=True)
+class Robot:
+    """HRP-2-like parameters. ``margin`` shrinks each foot rectangle on every side."""
+
+    com_height: float = 0.814
+    gravity: float = 9.81
+    foot_length: float = 0.2172
+    foot_width: float = 0.138
+    margin: float = 0.0
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """One planned foot placement (axis-aligned rectangle centred at x, y)."""
+
+    side: str
+    x: float
+    y: float
+
+
+@dataclass(frozen=True)
+class Gait:
+    """Footstep plan and support timing (assumptions a1-a4).
+
+    The robot starts in double support on two feet at x = 0, y = +-step_width/2
+    for ``initial_double_support`` seconds, then alternates single support
+    (``single_support``) and double support (``double_support``).  Step i
+    (1-based) lands the swing foot at x = i * step_length; the last step brings
+    the feet side by side, and the final double support lasts forever.  An
+    explicit ``footsteps`` list replaces the generated landing positions.
+    """
+
+    first_support: str = "right"
+    step_length: float = 0.2
+    step_width: float = 0.19
+    n_steps: int = 14
+    single_support: float = 0.7
+    double_support: float = 0.1
+    initial_double_support: float = 0.8
+    footsteps: tuple[Footstep, ...] = ()
+
+
+@dataclass(frozen=True)
+class MPC:
+    """Gains of eq. (11) and the preview length T^p (seconds)."""
+
+    alpha: float = 10.0
+    beta: float = 2.0
+    preview: float = 1.5
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """Sampling scheme of the preview.
+
+    - ``constant``: T_k = ``period`` for all k (Section III-A);
+    - ``variable``: ``n_intervals`` intervals drawn from ``intervals`` summing to
+      the preview, never skipping a support change (III-E.2);
+    - ``fast``: ``period`` sampling with the first interval split into
+      ``period / control_period`` sub-intervals, control every
+      ``control_period`` (III-E.1).
+    """
+
+    scheme: str = "constant"
+    period: float = 0.02
+    intervals: tuple[float, ...] = (0.02, 0.04, 0.06)
+    n_intervals: int = 32
+    control_period: float = 0.005
+
+    @property
+    def control_dt(self) -> float:
+        """Time between two windows (the applied control period)."""
+        if self.scheme == "fast":
+            return self.control_period
+        if self.scheme == "variable":
+            return min(self.intervals)
+        return self.period
+
+
+@dataclass(frozen=True)
+class Push:
+    """Instantaneous jump of the CoM velocity/acceleration before a window."""
+
+    window: int
+    velocity: tuple[float, float] = (0.0, 0.0)
+    acceleration: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Run:
+    """Length of the rollout.
+
+    ``settle`` seconds are simulated before the first recorded window so the
+    walk has entered its periodic gait; ``windows`` windows are recorded.  A
+    fall is declared when the CoM ground projection is farther than
+    ``fall_distance`` metres from the current support polygon.
+    """
+
+    settle: float = 1.6
+    windows: int = 300
+    fall_distance: float = 0.15
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """Kajita et al. (2003) ZMP preview control run on the same plan and pushes.
+
+    Standard parameters: control period ``dt`` 5 ms, ``preview`` 1.6 s,
+    ``Qe`` = 1, ``R`` = 1e-6 (Qx = 0).
+    """
+
+    preview_control: bool = False
+    dt: float = 0.005
+    preview: float = 1.6
+    Qe: float = 1.0
+    R: float = 1e-6
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully resolved scenario."""
+
+    name: str
+    description: str = ""
+    robot: Robot = field(default_factory=Robot)
+    gait: Gait = field(default_factory=Gait)
+    mpc: MPC = field(default_factory=MPC)
+    sampling: Sampling = field(default_factory=Sampling)
+    run: Run = field(default_factory=Run)
+    pushes: tuple[Push, ...] = ()
+    baseline: Baseline = field(default_factory=Baseline)
+    source: str = ""
+
+    @property
+    def settle_windows(self) -> int:
+        """Windows simulated before the first recorded one."""
+        return int(round(self.run.settle / self.sampling.control_dt))
+
+    def replace_run(self, **changes: Any) -> Scenario:
+        """A copy with some :class:`Run` fields changed (e.g. fewer windows)."""
+        from dataclasses import replace
+
+        return replace(self, run=replace(self.run, **changes))
+
+
+# --------------------------------------------------------------------- schema
+
+Check = Callable[[Any], str | None]
+
+
+def _num(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _positive(v: Any) -> str | None:
+    return None if _num(v) and v > 0 else "must be a positive number"
+
+
+def _nonneg(v: Any) -> str | None:
+    return None if _num(v) and v >= 0 else "must be a non-negative number"
+
+
+def _posint(v: Any) -> str | None:
+    return (
+        None
+        if isinstance(v, int) and not isinstance(v, bool) and v > 0
+        else "must be a positive integer"
+    )
+
+
+def _nonnegint(v: Any) -> str | None:
+    return (
+        None
+        if isinstance(v, int) and not isinstance(v, bool) and v >= 0
+        else "must be a non-negative integer"
+    )
+
+
+def _choice(*names: str) -> Check:
+    def check(v: Any) -> str | None:
+        return None if v in names else f"must be one of {', '.join(map(repr, names))}"
+
+    return check
+
+
+def _pair(v: Any) -> str | None:
+    ok = isinstance(v, list) and len(v) == 2 and all(_num(a) for a in v)
+    return None if ok else "must be a list of two numbers [x, y]"
+
+
+def _intervals(v: Any) -> str | None:
+    ok = isinstance(v, list) and len(v) > 0 and all(_num(a) and a > 0 for a in v)
+    return None if ok else "must be a non-empty list of positive numbers (seconds)"
+
+
+def _string(v: Any) -> str | None:
+    return None if isinstance(v, str) else "must be a string"
+
+
+_SCHEMA: dict[str, dict[str, Check]] = {
+    "robot": {
+        "com_height": _positive,
+        "gravity": _positive,
+        "foot_length": _positive,
+        "foot_width": _positive,
+        "margin": _nonneg,
+    },
+    "gait": {
+        "first_support": _choice("left", "right"),
+        "step_length": lambda v: None if _num(v) else "must be a number",
+        "step_width": _positive,
+        "n_steps": _nonnegint,
+        "single_support": _positive,
+        "double_support": _positive,
+        "initial_double_support": _positive,
+        "footsteps": lambda v: None if isinstance(v, list) else "must be an array of tables",
+    },
+    "mpc": {"alpha": _nonneg, "beta": _nonneg, "preview": _positive},
+    "sampling": {
+        "scheme": _choice("constant", "variable", "fast"),
+        "period": _positive,
+        "intervals": _intervals,
+        "n_intervals": _posint,
+        "control_period": _positive,
+    },
+    "run": {"settle": _nonneg, "windows": _posint, "fall_distance": _positive},
+    "baseline": {
+        "preview_control": lambda v: None if isinstance(v, bool) else "must be true or false",
+        "dt": _positive,
+        "preview": _positive,
+        "Qe": _positive,
+        "R": _positive,
+    },
+}
+_PUSH_SCHEMA: dict[str, Check] = {"window": _nonnegint, "velocity": _pair, "acceleration": _pair}
+_FOOTSTEP_SCHEMA: dict[str, Check] = {
+    "side": _choice("left", "right"),
+    "x": lambda v: None if _num(v) else "must be a number",
+    "y": lambda v: None if _num(v) else "must be a number",
+}
+_TOP = {"name": _string, "description": _string}
+
+
+def _check_table(
+    source: str, prefix: str, table: Mapping[str, Any], schema: Mapping[str, Check]
+) -> None:
+    for key, value in table.items():
+        if key not in schema:
+            raise ScenarioError(
+                source, f"{prefix}{key}", f"unknown key (valid: {', '.join(schema)})"
+            )
+        problem = schema[key](value)
+        if problem:
+            raise ScenarioError(source, f"{prefix}{key}", f"{problem}, got {value!r}")
+
+
+def _multiple(x: float, base: float) -> bool:
+    r = x / base
+    return abs(r - round(r)) < 1e-6 and round(r) >= 1
+
+
+def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
+    """Validate a TOML mapping and build a :class:`Scenario`.
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``source`` and the offending key.
+    """
+    for key, value in data.items():
+        if key in _TOP:
+            problem = _TOP[key](value)
+            if problem:
+                raise ScenarioError(source, key, f"{problem}, got {value!r}")
+        elif key == "pushes":
+            if not isinstance(value, list):
+                raise ScenarioError(source, "pushes", "must be an array of tables [[pushes]]")
+        elif key in _SCHEMA:
+            if not isinstance(value, dict):
+                raise ScenarioError(source, key, "must be a table")
+            _check_table(source, f"{key}.", value, _SCHEMA[key])
+        else:
+            valid = [*_TOP, *_SCHEMA, "pushes"]
+            raise ScenarioError(source, key, f"unknown key (valid: {', '.join(valid)})")
+
+    def section(name: str) -> dict[str, Any]:
+        return dict(data.get(name, {}))
+
+    gait_d = section("gait")
+    steps: list[Footstep] = []
+    for i, fs in enumerate(gait_d.pop("footsteps", [])):
+        if not isinstance(fs, dict):
+            raise ScenarioError(source, f"gait.footsteps[{i}]", "must be a table {side, x, y}")
+        _check_table(source, f"gait.footsteps[{i}].", fs, _FOOTSTEP_SCHEMA)
+        missing = {"side", "x", "y"} - set(fs)
+        if missing:
+            raise ScenarioError(
+                source, f"gait.footsteps[{i}]", f"missing {', '.join(sorted(missing))}"
+            )
+        steps.append(Footstep(fs["side"], float(fs["x"]), float(fs["y"])))
+    pushes: list[Push] = []
+    for i, p in enumerate(data.get("pushes", [])):
+        if not isinstance(p, dict):
+            raise ScenarioError(source, f"pushes[{i}]", "must be a table")
+        _check_table(source, f"pushes[{i}].", p, _PUSH_SCHEMA)
+        if "window" not in p:
+            raise ScenarioError(source, f"pushes[{i}].window", "missing")
+        pushes.append(
+            Push(
+                window=p["window"],
+                velocity=tuple(map(float, p.get("velocity", (0.0, 0.0)))),
+                acceleration=tuple(map(float, p.get("acceleration", (0.0, 0.0)))),
+            )
+        )
+
+    def floats(d: dict[str, Any]) -> dict[str, Any]:
+        return {
+            k: (
+                float(v)
+                if isinstance(v, int)
+                and not isinstance(v, bool)
+                and k not in {"n_steps", "windows", "n_intervals"}
+                else v
+            )
+            for k, v in d.items()
+        }
+
+    sampling_d = floats(section("sampling"))
+    if "intervals" in sampling_d:
+        sampling_d["intervals"] = tuple(float(v) for v in sampling_d["intervals"])
+    name = data.get("name", Path(source).stem if source else "scenario")
+    sc = Scenario(
+        name=name,
+        description=data.get("description", ""),
+        robot=Robot(**floats(section("robot"))),
+        gait=Gait(**floats(gait_d), footsteps=tuple(steps)),
+        mpc=MPC(**floats(section("mpc"))),
+        sampling=Sampling(**sampling_d),
+        run=Run(**floats(section("run"))),
+        pushes=tuple(pushes),
+        baseline=Baseline(**floats(section("baseline"))),
+        source=source,
+    )
+    _check_consistency(sc, source, set(section("sampling")))
+    return sc
+
+
+def _check_consistency(sc: Scenario, source: str, sampling_keys: set[str]) -> None:
+    """Cross-key checks: timing on the sampling grid, feet that do not overlap."""
+    r, g, s, m = sc.robot, sc.gait, sc.sampling, sc.mpc
+    if r.foot_length - 2 * r.margin <= 0 or r.foot_width - 2 * r.margin <= 0:
+        raise ScenarioError(source, "robot.margin", "leaves an empty foot rectangle")
+    base = s.control_dt
+    if s.scheme == "constant":
+        if not _multiple(m.preview, s.period):
+            raise ScenarioError(
+                source,
+                "mpc.preview",
+                f"{m.preview} s is not a multiple of sampling.period = {s.period} s",
+            )
+    elif s.scheme == "fast":
+        if not _multiple(s.period, s.control_period):
+            raise ScenarioError(
+                source,
+                "sampling.control_period",
+                f"sampling.period = {s.period} s is not a multiple of {s.control_period} s",
+            )
+        if not _multiple(m.preview, s.period):
+            raise ScenarioError(
+                source,
+                "mpc.preview",
+                f"{m.preview} s is not a multiple of sampling.period = {s.period} s",
+            )
+    else:
+        for T in s.intervals:
+            if not _multiple(T, base):
+                raise ScenarioError(
+                    source,
+                    "sampling.intervals",
+                    f"{T} s is not a multiple of the smallest interval {base} s",
+                )
+        if not _multiple(m.preview, base):
+            raise ScenarioError(
+                source,
+                "mpc.preview",
+                f"{m.preview} s is not a multiple of the smallest interval {base} s",
+            )
+        lo, hi = s.n_intervals * min(s.intervals), s.n_intervals * max(s.intervals)
+        if not lo - _TOL <= m.preview <= hi + _TOL:
+            raise ScenarioError(
+                source,
+                "sampling.n_intervals",
+                f"{s.n_intervals} intervals from {list(s.intervals)} cannot sum to the preview {m.preview} s",
+            )
+    grid = s.control_dt if s.scheme != "fast" else s.period
+    for key in ("single_support", "double_support", "initial_double_support"):
+        if not _multiple(getattr(g, key), grid):
+            raise ScenarioError(
+                source,
+                f"gait.{key}",
+                f"{getattr(g, key)} s is not a multiple of the sampling grid {grid} s",
+            )
+    if not _multiple(sc.run.settle, s.control_dt) and sc.run.settle > 0:
+        raise ScenarioError(
+            source,
+            "run.settle",
+            f"{sc.run.settle} s is not a multiple of the control period {s.control_dt} s",
+        )
+    # feet must not overlap: side by side at the start, and each consecutive pair
+    width = r.foot_width - 2 * r.margin
+    length = r.foot_length - 2 * r.margin
+    if g.step_width < width - _TOL:
+        raise ScenarioError(
+            source,
+            "gait.step_width",
+            f"{g.step_width} m is narrower than the foot ({width} m): the feet overlap",
+        )
+    if g.footsteps:
+        prev = {"left": (0.0, g.step_width / 2), "right": (0.0, -g.step_width / 2)}
+        for i, fs in enumerate(g.footsteps):
+            other = prev["left" if fs.side == "right" else "right"]
+            if abs(fs.x - other[0]) < length - _TOL and abs(fs.y - other[1]) < width - _TOL:
+                raise ScenarioError(
+                    source,
+                    f"gait.footsteps[{i}]",
+                    f"the {fs.side} foot at ({fs.x}, {fs.y}) overlaps the other foot at {other}",
+                )
+            prev[fs.side] = (fs.x, fs.y)
+    for i, p in enumerate(sc.pushes):
+        if p.window >= sc.run.windows:
+            raise ScenarioError(
+                source,
+                f"pushes[{i}].window",
+                f"{p.window} is past the last recorded window {sc.run.windows - 1}",
+            )
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name, or any TOML file by path.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name (the message lists the built-in ones), unreadable file,
+        TOML syntax error, or a validation error.
+    """
+    path = Path(name_or_path)
+    if not path.suffix and not path.exists():
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+        if not path.exists():
+            raise ScenarioError(
+                str(name_or_path),
+                "scenario",
+                f"unknown scenario (built-in: {', '.join(builtin_scenarios())})",
+            )
+    source = str(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(source, "file", "no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, "toml", str(exc)) from None
+    return parse_scenario(data, source)
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenario files shipped in ``scenarios/``."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def to_toml(sc: Scenario) -> str:
+    """The fully resolved scenario as TOML text (every default written out)."""
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        return repr(v)
+
+    lines = [f"name = {fmt(sc.name)}", f"description = {fmt(sc.description)}", ""]
+    for sect in ("robot", "gait", "mpc", "sampling", "run", "baseline"):
+        d = asdict(getattr(sc, sect))
+        steps = d.pop("footsteps", None)
+        lines.append(f"[{sect}]")
+        lines += [f"{k} = {fmt(v)}" for k, v in d.items()]
+        lines.append("")
+        for fs in steps or ():
+            lines += ["[[gait.footsteps]]", *(f"{k} = {fmt(v)}" for k, v in fs.items()), ""]
+    for p in sc.pushes:
+        lines += ["[[pushes]]", *(f"{k} = {fmt(v)}" for k, v in asdict(p).items()), ""]
+    return "\n".join(lines)

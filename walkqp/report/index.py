@@ -1,0 +1,188 @@
+"""The report of a results folder: figures, one ``report.md`` per scenario, the paper's claims.
+
+:func:`write_report` reads the tables the runner wrote into ``out_dir``::
+
+    out_dir/environment.json
+    out_dir/<scenario>/{windows,summary,reference,trajectory,footsteps}.csv, scenario.toml
+
+and writes
+
+- ``out_dir/<scenario>/report.md`` and ``out_dir/<scenario>/figures/*.png``;
+- ``out_dir/paper/report.md`` (the paper's claims next to this run's numbers,
+  :func:`claims`) and ``out_dir/paper/fig{1,2,3,4}_*.png``;
+- ``out_dir/README.md``, the index.
+
+Every file is written atomically.  Nothing here raises on a partial run (a
+quick run with only some scenarios, a table missing, a backend absent): what
+cannot be computed is skipped and the report says so.  Fig. 1 is the only
+figure that runs the core: two short reference rollouts (nominal, perturbed)
+up to the paper's window 132.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from walkqp.bench.files import write_text
+from walkqp.report.markdown import _fmt, header_lines, md_table, ranked_summary
+from walkqp.report.paper import _paper_report
+from walkqp.report.scenario import _scenario_report
+from walkqp.report.tables import (
+    BUILTIN,
+    HIGH,
+    PAPER_DIR,
+    discover_scenarios,
+    load_tables,
+    read_environment,
+    summarize_windows,
+)
+
+# ====================================================================== index
+
+
+def _readme(
+    out_dir: Path,
+    present: list[str],
+    requested_missing: list[str],
+    env: dict[str, Any],
+    env_problem: str,
+) -> Path:
+    lines = ["# Results", "", *header_lines(env, env_problem), "## Scenarios", ""]
+    body = []
+    for name in present:
+        st = load_tables(out_dir, name)
+        rep = out_dir / name / "report.md"
+        link = f"[{name}]({name}/report.md)" if rep.is_file() else f"{name} (no report written)"
+        n = (
+            len(st.reference)
+            if st.reference is not None
+            else (st.windows["window"].nunique() if st.windows is not None else 0)
+        )
+        best = "-"
+        summ = (
+            st.summary
+            if st.summary is not None
+            else (summarize_windows(st.windows) if st.windows is not None else None)
+        )
+        if summ is not None and len(summ) and (summ["settings"] == HIGH).any():
+            s, _ = ranked_summary(summ, HIGH)
+            ok = s[s["ratio"].notna() & ~s["variant"].isin(("oracle", "floor"))]
+            if len(ok):
+                r = ok.iloc[0]  # the fastest real solver (oracle and floor know the answer)
+                best = f"{r['backend']}/{r['variant']} ({_fmt(r['time_median_s'], 'ms')} ms)"
+        desc = str(st.scenario.get("description", ""))
+        desc = desc if len(desc) <= 120 else desc[:117].rstrip() + "..."
+        body.append([link, n, best, desc])
+    if body:
+        lines += [
+            md_table(
+                ["scenario", "windows", f"fastest solver on {HIGH} (median)", "description"],
+                body,
+                "lrll",
+            ),
+            "",
+        ]
+    else:
+        lines += ["*No scenario folder in this run.*", ""]
+    absent = [n for n in BUILTIN if n not in present]
+    if absent:
+        lines += [
+            f"Built-in scenarios not in this run: {', '.join(absent)} (the claims and figures that need them are skipped and say so).",
+            "",
+        ]
+    if requested_missing:
+        lines += [
+            f"Requested but absent from the results folder: {', '.join(requested_missing)}.",
+            "",
+        ]
+    lines += ["## The paper", "", f"[The paper's claims and Figs. 1-4]({PAPER_DIR}/report.md)", ""]
+    figs = sorted((out_dir / PAPER_DIR).glob("fig*.png"))
+    lines += [f"- [{p.stem}]({PAPER_DIR}/{p.name})" for p in figs]
+    lines += _studies(out_dir)
+    return write_text(out_dir / "README.md", "\n".join(lines).rstrip() + "\n")
+
+
+def _studies(out_dir: Path) -> list[str]:
+    """Links to the studies kept beside the replay results, when present.
+
+    ``closed-loop/`` (``walkqp-bench --mode closed-loop --out DIR/closed-loop``,
+    ``make closed-loop``) and ``scale/`` (``walkqp-bench scale``, ``make scale``).
+    """
+    out: list[str] = []
+    cl = out_dir / "closed-loop"
+    if (cl / "README.md").is_file():
+        out += [
+            "",
+            "## Closed loop per backend",
+            "",
+            "Each backend drives its own rollout: [closed-loop results](closed-loop/README.md)",
+        ]
+        out += [
+            f"- [{d.name}: rollouts.csv](closed-loop/{d.name}/rollouts.csv)"
+            for d in sorted(cl.iterdir())
+            if (d / "rollouts.csv").is_file()
+        ]
+    sc = out_dir / "scale"
+    if (sc / "scale.csv").is_file():
+        out += [
+            "",
+            "## Cost against the horizon length",
+            "",
+            "[scale.csv](scale/scale.csv), [fitted slopes](scale/scale_fits.csv)",
+        ]
+        out += [f"- [{p.stem}](scale/{p.name})" for p in sorted(sc.glob("*.png"))]
+    return out
+
+
+def write_report(
+    out_dir: str | Path, scenarios: list[str] | None = None, *, rollouts: bool = True
+) -> list[Path]:
+    """Write the figures and markdown reports of a results folder.
+
+    Parameters
+    ----------
+    out_dir : the runner's results folder.
+    scenarios : scenario folders to report on (default: every scenario folder
+        found).  Names without a folder are listed as absent in README.md.
+    rollouts : run the two short reference rollouts Fig. 1 needs (~2 s).
+
+    Returns
+    -------
+    Every file written: figures, ``<scenario>/report.md``,
+    ``paper/report.md``, ``README.md``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    env, env_problem = read_environment(out_dir)
+    present = discover_scenarios(out_dir)
+    names = present if scenarios is None else list(dict.fromkeys(scenarios))
+    requested_missing = [n for n in names if n not in present]
+    written: list[Path] = []
+    for name in names:
+        if name in present:
+            written += _scenario_report(out_dir, load_tables(out_dir, name), env, env_problem)
+    written += _paper_report(out_dir, env, env_problem, rollouts)
+    written.append(_readme(out_dir, present, requested_missing, env, env_problem))
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m walkqp.report DIR [SCENARIO ...]``."""
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m walkqp.report", description="Write the report of a results folder."
+    )
+    p.add_argument("out_dir")
+    p.add_argument("scenarios", nargs="*")
+    p.add_argument(
+        "--no-rollouts",
+        action="store_true",
+        help="skip Fig. 1 (it runs two short reference rollouts)",
+    )
+    a = p.parse_args(argv)
+    paths = write_report(Path(a.out_dir), a.scenarios or None, rollouts=not a.no_rollouts)
+    print(f"wrote {len(paths)} files; index: {Path(a.out_dir) / 'README.md'}")
+    return 0

@@ -1,0 +1,244 @@
+"""The paper's hot start: a guess of the active set and a feasible initial point.
+
+Section III-C (guess) and III-D (feasible initial point) of Dimitrov et al.
+(2008).  Both use the window layout only (which sample, polygon and edge each
+row is), never the solution of the window being guessed.
+
+Guess (III-C).  A row is the constraint c_k^j: edge j of the support polygon
+of the sample at time t_k.  The next window's guess is built from the
+previous window's final working set:
+
+- o1, sliding: a constraint on a sample still inside the new window keeps its
+  time, polygon and edge, so it moves to the new row index (with constant
+  sampling the index drops by p^1, the row count of the sample that left:
+  [100, 126, 266, 295, 296] -> [96, 122, 262, 291, 292] when p^1 = 4).  With
+  variable sampling the time t_k may fall inside a new, longer interval; the
+  constraint goes to the sample closing that interval, if it has the same
+  polygon.
+- end of the preview: a constraint on the *last* sample is an artefact of the
+  finite preview (it bounds the ZMP where the preview ends); it follows the
+  end of the window rather than time.  If the new last sample has the same
+  polygon it is guessed on the new last sample; if the polygon changed to a
+  double support, on the edge of the new polygon whose normal is closest.
+- o3: when a new single support appears at the end of the preview, the two
+  edges of the new foot facing away from the direction of travel (normal . d
+  < 0 with d from the previous foot to the new one: the back edge and the
+  inner side) are guessed active — "the last two regular constraints".  The
+  irregular companion seen on HRP-2-like gains (alpha = 10, beta = 2): the
+  inner side edge (the one facing the new foot) of the last sample of the
+  previous single support becomes active too, and is guessed.
+
+Feasible initial point (III-D, eq. 14).  Per axis ``U0 = Pzu^-1 (Z^f - Pzs
+x_hat)``: each ZMP sample Z^f_k is placed at the centroid of its polygon,
+on the midpoint of edge j if one row of the sample is guessed, or on the
+vertex shared by two guessed adjacent edges.  Then U0 is feasible and the
+guessed rows are active at it.  With fixed leading jerks (fast sampling,
+16c) the trailing block of the triangular system is used: for lower
+triangular Pzu, ``(Pzu^-1)[j:, j:] = (Pzu[j:, j:])^-1``.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+import numpy as np
+
+from walkqp.mpc.gait import GeometryTable, geometry_table
+
+__all__ = ["GeometryTable", "feasible_point", "geometry_table", "guess_active_set"]
+from walkqp.mpc.qp import WindowQP
+
+_TOL_T = 1e-9
+
+
+def _row_of(qp: WindowQP, k: int, polygon: int, edge: int) -> int | None:
+    """Row index of edge ``edge`` of ``polygon`` at sample k, if that row exists."""
+    lay = qp.layout
+    if (
+        k < 0
+        or k >= lay.intervals.shape[0]
+        or lay.sample_polygon.item(k) != polygon
+        or lay.rows_per_sample.item(k) <= edge
+    ):
+        return None
+    return lay.row_offsets.item(k) + edge
+
+
+def _closest_edge(geo: GeometryTable, polygon: int, normal: np.ndarray) -> int:
+    s, c = geo.start[polygon], geo.count[polygon]
+    return int(np.argmax(geo.normals[s : s + c] @ normal))
+
+
+def _lateral(d: np.ndarray) -> np.ndarray:
+    """Unit lateral direction (+-y) of a step d, or d itself for a pure forward step."""
+    return (
+        np.array([0.0, 1.0 if d[1] > 0 else -1.0]) if abs(d[1]) > 1e-12 else d / np.linalg.norm(d)
+    )
+
+
+def _edge_towards(
+    geo: GeometryTable, polygon: int, direction: np.ndarray, sign: float = 1.0
+) -> int:
+    """Edge of ``polygon`` whose outward normal is most (sign=1) or least (sign=-1) along ``direction``."""
+    s, c = geo.start[polygon], geo.count[polygon]
+    return int(np.argmax(sign * (geo.normals[s : s + c] @ direction)))
+
+
+def guess_active_set(
+    prev: WindowQP, working_set: np.ndarray, new: WindowQP, geo: GeometryTable
+) -> np.ndarray:
+    """The guess G for ``new`` from the previous window's final working set.
+
+    Parameters
+    ----------
+    prev, new : consecutive windows.
+    working_set : inequality rows of ``prev`` in its final working set (its
+        active set at optimality, or the estimate of an interrupted solve).
+    geo : polygon table of the gait.
+
+    Returns
+    -------
+    Sorted, unique inequality row indices of ``new``.
+    """
+    pl, nl = prev.layout, new.layout
+    last_prev, last_new = pl.intervals.shape[0] - 1, nl.intervals.shape[0] - 1
+    new_span, prev_span = nl.polygon_span, pl.polygon_span
+    last_poly = nl.sample_polygon.item(last_new)
+    last_double = nl.sample_phase[last_new] == "double"
+    times = nl.sample_times
+    # one gather per attribute, then plain Python over the few rows
+    ws = np.asarray(working_set, dtype=np.intp)
+    ks = pl.row_sample[ws]
+    tks = pl.sample_times[ks]
+    ks_ws = ks.tolist()
+    polys, edges, tk_ws = pl.row_polygon[ws].tolist(), pl.row_edge[ws].tolist(), tks.tolist()
+    at_last = ks_ws.count(last_prev)
+    t_left = new.t + _TOL_T
+    times_l: list[float] | None = None
+    # _row_of inlined for the loop (it runs for every row of the working set)
+    sp_item, rps_item, off_item = (
+        nl.sample_polygon.item,
+        nl.rows_per_sample.item,
+        nl.row_offsets.item,
+    )
+    out: list[int] = []
+    for k, poly, edge, tk in zip(ks_ws, polys, edges, tk_ws, strict=True):
+        if k == last_prev and at_last == 1:
+            # end-of-preview constraint: follows the end of the window
+            if last_poly == poly:
+                row = _row_of(new, last_new, poly, edge)
+            elif last_double:
+                row = _row_of(
+                    new,
+                    last_new,
+                    last_poly,
+                    _closest_edge(geo, last_poly, geo.normals[geo.start[poly] + edge]),
+                )
+            else:
+                row = None  # a new single support: handled by o3 below
+            if row is not None:
+                out.append(row)
+            continue
+        if tk <= t_left:
+            continue  # the sample left the window
+        # o1: the first (last) sample of a polygon stays the first (last) sample of
+        # that polygon; any other sample goes to the sample closing the interval
+        # that holds t_k
+        mine, before = new_span.get(poly), prev_span[poly]
+        if mine is not None and k == before[0] and (before[1] > before[0] or at_last > 1):
+            kn = mine[0]
+        elif mine is not None and k == before[1] and k != last_prev:
+            kn = mine[1]
+        else:
+            # the sample of the new window whose interval holds t_k (the same
+            # time under constant sampling)
+            if times_l is None:
+                times_l = times.tolist()
+            kn = bisect.bisect_left(times_l, tk - _TOL_T)
+        if 0 <= kn <= last_new and sp_item(kn) == poly and rps_item(kn) > edge:
+            out.append(off_item(kn) + edge)
+    # the two rules below concern a single support at the end of the preview that is
+    # new in this window or ends exactly there; in most windows neither applies
+    new_foot = last_poly not in prev_span
+    ends_here = abs(geo.ends.item(last_poly) - times.item(last_new)) < 1e-9
+    if last_double or not (new_foot or ends_here):
+        return np.array(sorted(set(out)), dtype=np.intp)
+    phases = nl.sample_phase
+    singles = [p for p, (k0, _) in new_span.items() if p != last_poly and phases[k0] != "double"]
+    # o3: a new single support became visible at the end of the preview
+    if new_foot and singles:
+        before = singles[-1]
+        d = geo.centre[last_poly] - geo.centre[before]
+        s, c = geo.start[last_poly], geo.count[last_poly]
+        along = geo.normals[s : s + c] @ d
+        for j in [j for j in np.argsort(along)[:2] if along[j] < -1e-12]:
+            row = _row_of(new, last_new, last_poly, int(j))
+            if row is not None:
+                out.append(row)
+        first_b, last_b = new_span[before]
+        inner = _edge_towards(geo, before, _lateral(d))
+        # the irregular companion: the inner side of the previous foot, at its last sample
+        if last_b < last_new:
+            row = _row_of(new, last_b, before, inner)
+            if row is not None:
+                out.append(row)
+        # ... and the back edge of that foot's o3 pair (at its first sample) is released
+        if len(singles) >= 2:
+            back = _edge_towards(geo, before, geo.centre[last_poly] - geo.centre[singles[-2]], -1.0)
+            row = _row_of(new, first_b, before, back)
+            if row is not None and back != inner:
+                out = [r for r in out if r != row]
+    # a single support ending exactly at the end of the preview: its outer side is active there
+    if singles and ends_here:
+        d = geo.centre[last_poly] - geo.centre[singles[-1]]
+        row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
+        if row is not None:
+            out.append(row)
+    return np.array(sorted(set(out)), dtype=np.intp)
+
+
+def feasible_point(
+    qp: WindowQP, rows: np.ndarray, geo: GeometryTable
+) -> tuple[np.ndarray, np.ndarray]:
+    """U0 of eq. (14) with the ``rows`` active (Section III-D).
+
+    Each sample's ZMP goes to its polygon's centroid, to the midpoint of a
+    guessed edge, or to the vertex of two guessed adjacent edges.  Rows that
+    cannot be active together at one sample (more than two, or two edges that
+    are not adjacent) are dropped: the second return value is the rows kept.
+    Samples whose jerks are fixed by equality rows (16c) keep them.
+    """
+    lay = qp.layout
+    d = qp.precomputed
+    poly = lay.sample_polygon
+    Zf = geo.centroid[poly]  # (N, 2), a fresh array
+    kept: list[int] = []
+    by_sample: dict[int, list[int]] = {}
+    for r in rows:
+        by_sample.setdefault(int(lay.row_sample[r]), []).append(int(r))
+    for k, rs in by_sample.items():
+        p = int(poly[k])
+        s, c = int(geo.start[p]), int(geo.count[p])
+        rs.sort(key=lambda r: lay.row_edge[r])
+        edges = [int(lay.row_edge[r]) for r in rs]
+        if len(edges) >= 2 and edges[1] == edges[0] + 1:
+            Zf[k] = geo.vertices[s + edges[1]]  # vertex b starts edge b and ends edge b - 1
+            kept += rs[:2]
+        elif len(edges) >= 2 and edges[0] == 0 and edges[-1] == c - 1:
+            Zf[k] = geo.vertices[s]  # vertex 0 starts edge 0 and ends the last edge
+            kept += [rs[0], rs[-1]]
+        else:
+            e = edges[0]
+            Zf[k] = 0.5 * (geo.vertices[s + e] + geo.vertices[s + (e + 1) % c])
+            kept.append(rs[0])
+    j = lay.n_fixed
+    if j == 0:
+        U = d.Pzu_inv @ (Zf - d.pred.Pzs @ qp.state)  # eq. (14), both axes at once
+    else:
+        pred = d.pred
+        fixed = np.column_stack([qp.b[:j], qp.b[j:]])
+        free = Zf[j:] - pred.Pzs[j:] @ qp.state - pred.Pzu[j:, :j] @ fixed
+        U = np.vstack([fixed, d.Pzu_inv[j:, j:] @ free])
+    x0 = U.T.ravel()  # [U^x; U^y]
+    kept.sort()
+    return x0, np.asarray(kept, dtype=int)
