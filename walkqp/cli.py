@@ -107,7 +107,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         resume=args.resume,
         progress=not args.no_progress,
         jobs=max(1, args.jobs),
+        timed=sset.timed,
+        rounds=args.rounds if args.rounds is not None else (1 if args.quick else sset.rounds),
     )
+    if cfg.rounds < 1:
+        _err(f"--rounds: must be a whole number >= 1, got {cfg.rounds}")
+        return EXIT_BAD_INPUT
     try:
         expand(sset, settings)
     except (KeyError, ValueError) as exc:
@@ -245,6 +250,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mode", choices=("replay", "closed-loop"), default="replay")
     r.add_argument(
         "--time-limit", type=float, default=1.0, help="per-solve time limit in seconds (default 1)"
+    )
+    r.add_argument(
+        "--rounds",
+        type=int,
+        help="rounds of the solver set's timed backends, pinned, in a new order each round "
+        "(default: the solver set's rounds; quick 1)",
     )
     r.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     r.add_argument(

@@ -58,6 +58,7 @@ import dataclasses
 import gc
 import math
 import multiprocessing as mp
+import os
 import signal
 import sys
 import time
@@ -383,6 +384,8 @@ class IsolatedAdapter:
     startup_timeout_s : time allowed to start a worker and build the adapter.
     start_method : multiprocessing start method (default
         :func:`default_start_method`).
+    cpus : processors the worker may run on (``os.sched_setaffinity``), e.g.
+        one core of its own for a timed backend; None leaves it to the OS.
 
     Raises
     ------
@@ -402,8 +405,10 @@ class IsolatedAdapter:
         margin_s: float = 2.0,
         startup_timeout_s: float = 120.0,
         start_method: str | None = None,
+        cpus: set[int] | None = None,
     ) -> None:
         self.factory_spec = factory_spec
+        self.cpus = set(cpus) if cpus else None
         self.backend = factory_spec
         self.variant = variant
         self.settings_profile = settings_profile
@@ -444,6 +449,8 @@ class IsolatedAdapter:
             list(sys.path),
         )
         worker = _Worker(self._ctx, args, self.startup_timeout_s)
+        if self.cpus and hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(worker.process.pid, self.cpus)
         self._holder["worker"] = worker
         return worker
 

@@ -26,7 +26,7 @@ class Journal:
 
     def __init__(self, path: Path, resume: bool) -> None:
         self.path = path
-        self.done: set[tuple[str, str, str, int]] = set()
+        self.done: set[tuple[str, str, str, int, int]] = set()
         self.rows: list[dict[str, Any]] = []
         if resume and path.exists() and path.stat().st_size > 0:
             try:
@@ -36,7 +36,14 @@ class Journal:
             old = old.dropna(subset=["window"])
             self.rows = old.to_dict("records")
             self.done = {
-                (r["backend"], r["variant"], r["settings"], int(r["window"])) for r in self.rows
+                (
+                    r["backend"],
+                    r["variant"],
+                    r["settings"],
+                    int(r["window"]),
+                    int(r.get("round", 0)),
+                )
+                for r in self.rows
             }
         elif path.exists():
             path.unlink()

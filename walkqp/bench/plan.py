@@ -38,6 +38,10 @@ class RunConfig:
     progress: bool = True
     isolate: bool = True
     jobs: int = 1
+    #: backends timed in rounds, pinned, one at a time (the solver set's ``timed``)
+    timed: Sequence[str] = ()
+    #: rounds of the timed backends (the solver set's ``rounds``, or ``--rounds``)
+    rounds: int = 1
 
 
 def expand(solver_set: SolverSet, settings: Iterable[str]) -> tuple[list[Combination], list[str]]:

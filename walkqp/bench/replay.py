@@ -19,10 +19,16 @@ starts of the first window have a previous window as every later one does.
 
 from __future__ import annotations
 
+import contextlib
+import math
+import os
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+import numpy as np
+
+from walkqp.bench.buildtime import time_builds
 from walkqp.bench.journal import Journal
 from walkqp.bench.plan import Combination, RunConfig
 from walkqp.bench.progress import _progress
@@ -54,18 +60,38 @@ def replay(
     i + 1, each with its own warm/hot chain, so the times of a backend's
     variants are taken side by side: on a shared machine whose speed drifts
     over seconds, guess / oracle / floor or hot / cold are paired per window.
-    Groups run one after another, or ``cfg.jobs`` at a time, each member in
-    its own worker process (the home-grown solver too when ``jobs`` > 1, so
-    every entry is timed under the same conditions).  Between two windows a
-    worker waits only for its few siblings; a backend with a large workspace
-    still starts each window with colder caches than it would running alone.
-    Rows are journaled as they come.
+
+    Two phases:
+
+    1. the *timed* backends (``cfg.timed``, the ones whose times reports
+       compare as ratios) run ``cfg.rounds`` rounds, one group at a time,
+       every member in a worker process pinned to a core of its own
+       (``os.sched_setaffinity``) while this process keeps to another, and
+       in a new backend order each round (a permutation seeded by the round
+       number).  Nothing else runs meanwhile: with ``--jobs 2`` two workers
+       and this process shared two cores, and the same comparison moved 2x
+       between a one-job and a two-job run.
+    2. the other backends, once (round 0), one group after another or
+       ``cfg.jobs`` at a time.
+
+    Each row carries the window's build time (:mod:`walkqp.bench.buildtime`),
+    timed in this process before the solves of its round, so ``step_s`` =
+    build + solve.  Rows are journaled as they come.
     """
     records = [w for w in ro.windows if w.x is not None]
     if cfg.windows is not None:
         wanted = set(cfg.windows)
         records = [w for w in records if w.qp.index in wanted]
-    bar = _progress(len(records) * len(combos), sc.name, cfg.progress)
+    groups: dict[str, list[Combination]] = {}
+    for c in combos:
+        groups.setdefault(c.backend, []).append(c)
+    timed = [b for b in groups if b in set(cfg.timed)]
+    untimed = [b for b in groups if b not in set(cfg.timed)]
+    rounds = max(1, int(cfg.rounds)) if timed else 1
+    total = len(records) * (
+        rounds * sum(len(groups[b]) for b in timed) + sum(len(groups[b]) for b in untimed)
+    )
+    bar = _progress(total, sc.name, cfg.progress)
     lock = threading.Lock()
 
     def add(row: dict[str, Any]) -> None:
@@ -79,16 +105,16 @@ def replay(
             with lock:
                 bar.update(1)
 
-    groups: dict[str, list[Combination]] = {}
-    for c in combos:
-        groups.setdefault(c.backend, []).append(c)
     before = _window_before(ro, records[0].qp.index) if records else None
+    indices = [w.qp.index for w in records]
 
-    def run(group: list[Combination]) -> None:
+    def run(group: list[Combination], round_: int, build: dict[int, float], cpus: Any) -> None:
         chains: list[_Chain] = []
         try:
             for combo in group:
-                chains.append(_Chain(ro, combo, cfg, sc.name, journal.done, add, skip))
+                chains.append(
+                    _Chain(ro, combo, cfg, sc.name, journal.done, add, skip, round_, build, cpus)
+                )
             for ch in chains:
                 ch.prime(before)
             for w in records:
@@ -99,18 +125,47 @@ def replay(
                 ch.close()
 
     try:
-        if cfg.jobs <= 1:
-            for group in groups.values():
-                run(group)
-        else:
-            from concurrent.futures import ThreadPoolExecutor
+        if timed:
+            with _pinned_parent() as worker_cpus:
+                for r in range(rounds):
+                    build = time_builds(ro, indices, cfg.repeat)
+                    order = [timed[i] for i in np.random.default_rng(r).permutation(len(timed))]
+                    for b in order:
+                        run(groups[b], r, build, worker_cpus)
+        if untimed:
+            build = time_builds(ro, indices, cfg.repeat)
+            if cfg.jobs <= 1:
+                for b in untimed:
+                    run(groups[b], 0, build, None)
+            else:
+                from concurrent.futures import ThreadPoolExecutor
 
-            with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
-                for f in [pool.submit(run, g) for g in groups.values()]:
-                    f.result()
+                with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
+                    for f in [pool.submit(run, groups[b], 0, build, None) for b in untimed]:
+                        f.result()
     finally:
         if bar is not None:
             bar.close()
+
+
+@contextlib.contextmanager
+def _pinned_parent() -> Iterator[set[int] | None]:
+    """Keep this process on the first allowed core; yield the cores left for a timed worker.
+
+    On a machine with one core (or without ``sched_setaffinity``) nothing is
+    pinned and None is yielded.
+    """
+    getter = getattr(os, "sched_getaffinity", None)
+    setter = getattr(os, "sched_setaffinity", None)
+    cpus = sorted(getter(0)) if getter else []
+    if setter is None or len(cpus) < 2:
+        yield None
+        return
+    setter(0, {cpus[0]})
+    try:
+        yield {cpus[-1]}
+    finally:
+        setter(0, set(cpus))
 
 
 class _Chain:
@@ -125,10 +180,14 @@ class _Chain:
         done: set[tuple[str, str, str, int]],
         add: Callable[[dict[str, Any]], None],
         skip: Callable[[], None],
+        round_: int = 0,
+        build: dict[int, float] | None = None,
+        cpus: set[int] | None = None,
     ) -> None:
         self.combo, self.cfg, self.sc_name = combo, cfg, sc_name
         self.done, self.add, self.skip = done, add, skip
-        self.runner = open_adapter(combo, cfg)
+        self.round, self.build = round_, build or {}
+        self.runner = open_adapter(combo, cfg, cpus)
         self.runner.reset()
         self.prev: Any = None
         self.prev_qp: WindowQP | None = None
@@ -149,7 +208,7 @@ class _Chain:
     def step(self, w: Any) -> None:
         """Solve window ``w`` (``repeat`` times) and record its row."""
         combo, cfg = self.combo, self.cfg
-        if (combo.backend, combo.variant, combo.settings, w.qp.index) in self.done:
+        if (combo.backend, combo.variant, combo.settings, w.qp.index, self.round) in self.done:
             self.chain_broken = True
             self.prev = self.prev_qp = None
             self.skip()
@@ -167,7 +226,20 @@ class _Chain:
         )
         out = outs[-1]
         self.runner.commit(w.qp, out)
-        self.add(make_row(self.sc_name, w.qp, combo, outs, w.x, "replay", note, cfg.time_limit))
+        self.add(
+            make_row(
+                self.sc_name,
+                w.qp,
+                combo,
+                outs,
+                w.x,
+                "replay",
+                note,
+                cfg.time_limit,
+                self.round,
+                self.build.get(w.qp.index, math.nan),
+            )
+        )
         self.prev, self.prev_qp = (out, w.qp) if out.found else (None, None)
 
     def close(self) -> None:

@@ -42,6 +42,10 @@ COLUMNS = [
     "mode",
     "repeats",
     "reason",
+    # the control step (issue: the step, not just the solve)
+    "round",
+    "window_build_s",
+    "step_s",
 ]
 
 
@@ -58,6 +62,11 @@ SUMMARY_COLUMNS = [
     "iterations_mean",
     "iterations_max",
     "objective_error_max",
+    "rounds",
+    "time_p99_s",
+    "window_build_median_s",
+    "step_median_s",
+    "step_p99_s",
 ]
 
 
@@ -85,8 +94,14 @@ def make_row(
     mode: str,
     note: str = "",
     time_limit: float = math.inf,
+    round_: int = 0,
+    window_build_s: float = math.nan,
 ) -> dict[str, Any]:
     """One table row from the repeated outcomes of a window (the last is kept).
+
+    ``window_build_s`` is the time to build the window this backend consumes
+    from the new state (:mod:`walkqp.bench.buildtime`); ``step_s`` =
+    ``window_build_s`` + the median solve time is the controller's step.
 
     A solve whose median time exceeds ``time_limit`` is not a success
     (qpbenchmark's runtime rule), even if the backend found the solution: its
@@ -137,6 +152,9 @@ def make_row(
         "mode": mode,
         "repeats": len(outs),
         "reason": reason,
+        "round": int(round_),
+        "window_build_s": float(window_build_s),
+        "step_s": float(window_build_s) + t_med,
     }
 
 
@@ -147,7 +165,8 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
     shifted geometric mean ``exp(mean(log(t + s))) - s`` with s =
     :data:`SHGEOM_SHIFT_S`, a failed window counting as ``time_limit`` (as
     qpbenchmark counts failures at its time limit).  Median, p95 and max are
-    over the successful windows.
+    over the successful windows (every round of a timed backend: ``rounds``
+    says how many), as are the step statistics (``window_build_s`` + solve).
     """
     rows = []
     if df.empty:
@@ -159,12 +178,19 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
         t_all = np.where(np.isfinite(t_all), t_all, time_limit)
         it = pd.to_numeric(g["iterations"], errors="coerce")
         err = pd.to_numeric(g["objective_error"], errors="coerce")
+        step = pd.to_numeric(ok["step_s"], errors="coerce") if "step_s" in ok else pd.Series([])
+        build = (
+            pd.to_numeric(g["window_build_s"], errors="coerce")
+            if "window_build_s" in g
+            else pd.Series([])
+        )
+        n_rounds = int(pd.to_numeric(g["round"]).nunique()) if "round" in g else 1
         rows.append(
             {
                 "backend": b,
                 "variant": v,
                 "settings": s,
-                "n_windows": len(g),
+                "n_windows": int(g["window"].nunique()) if "window" in g else len(g),
                 "success_rate": float(g["success"].astype(bool).mean()),
                 "time_median_s": float(t_ok.median()) if len(t_ok) else math.nan,
                 "time_p95_s": float(t_ok.quantile(0.95)) if len(t_ok) else math.nan,
@@ -175,6 +201,11 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
                 "iterations_mean": float(it.mean()) if it.notna().any() else math.nan,
                 "iterations_max": float(it.max()) if it.notna().any() else math.nan,
                 "objective_error_max": float(err.max()) if err.notna().any() else math.nan,
+                "rounds": n_rounds,
+                "time_p99_s": float(t_ok.quantile(0.99)) if len(t_ok) else math.nan,
+                "window_build_median_s": float(build.median()) if build.notna().any() else math.nan,
+                "step_median_s": float(step.median()) if step.notna().any() else math.nan,
+                "step_p99_s": float(step.quantile(0.99)) if step.notna().any() else math.nan,
             }
         )
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)

@@ -5,6 +5,8 @@ A solver set (``solvers/NAME.toml``)::
     name = "mine"
     description = "..."
     settings = ["high_accuracy", "default"]   # settings profiles to run (optional)
+    timed = ["walkqp", "quadprog"]   # backends timed side by side in rounds (optional)
+    rounds = 3                       # how many rounds the timed backends run (default 1)
 
     [[solver]]
     backend = "osqp"                 # a registered backend, or "*" for every installed qpsolvers backend
@@ -15,6 +17,11 @@ A solver set (``solvers/NAME.toml``)::
     backend = "mysolver"
     callable = "mypkg.adapters:make_adapter"   # a user backend: module:function (see walkqp.backends)
     variants = ["cold"]
+
+The *timed* backends are the ones whose times a report compares as ratios:
+they run first, in ``rounds`` rounds, one worker at a time pinned to its own
+core, in a different backend order each round (:mod:`walkqp.bench.replay`);
+the others run once, ``--jobs`` at a time.
 
 An entry naming a backend that is not installed is skipped with a note.  An
 unknown key, a variant the backend does not have, or an unknown settings
@@ -53,6 +60,8 @@ class SolverSet:
     settings: tuple[str, ...]
     entries: tuple[SolverEntry, ...]
     source: str = ""
+    timed: tuple[str, ...] = ()
+    rounds: int = 1
 
 
 def builtin_solver_sets() -> list[str]:
@@ -61,7 +70,7 @@ def builtin_solver_sets() -> list[str]:
 
 def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
     """Validate a solver-set mapping (see the module docstring)."""
-    top = {"name", "description", "settings", "solver"}
+    top = {"name", "description", "settings", "solver", "timed", "rounds"}
     for key in data:
         if key not in top:
             raise SolverSetError(f"{source}: {key}: unknown key (valid: {', '.join(sorted(top))})")
@@ -73,6 +82,12 @@ def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
             raise SolverSetError(
                 f"{source}: settings: unknown profile {s!r} (valid: {', '.join(PROFILES)})"
             )
+    timed = data.get("timed", [])
+    if not isinstance(timed, list) or not all(isinstance(b, str) and b for b in timed):
+        raise SolverSetError(f"{source}: timed: must be a list of backend names")
+    rounds = data.get("rounds", 1)
+    if not isinstance(rounds, int) or isinstance(rounds, bool) or rounds < 1:
+        raise SolverSetError(f"{source}: rounds: must be a whole number >= 1, got {rounds!r}")
     entries = []
     raw = data.get("solver", [])
     if not isinstance(raw, list) or not raw:
@@ -109,6 +124,8 @@ def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
         tuple(settings),
         tuple(entries),
         source,
+        tuple(dict.fromkeys(timed)),
+        rounds,
     )
 
 

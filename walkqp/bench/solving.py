@@ -58,11 +58,20 @@ class _InProcess:
         pass
 
 
-def open_adapter(combo: Combination, cfg: RunConfig) -> Any:
-    """In-process for the home-grown solver (when running one job), else in a worker process."""
-    if cfg.jobs <= 1 and (not cfg.isolate or combo.backend == "walkqp"):
+def open_adapter(combo: Combination, cfg: RunConfig, cpus: set[int] | None = None) -> Any:
+    """Where an adapter runs.
+
+    In this process for the home-grown solver when one job runs (or with
+    ``isolate`` off), else in a worker process; a worker given ``cpus`` (a
+    timed backend, :func:`walkqp.bench.replay.replay`) is pinned to them, and
+    then the home-grown solver runs in a pinned worker too, like every other
+    timed backend.
+    """
+    if cpus is None and cfg.jobs <= 1 and (not cfg.isolate or combo.backend == "walkqp"):
         return _InProcess(combo, cfg.time_limit)
-    return _Isolated(combo, cfg.time_limit)
+    if not cfg.isolate and cpus is not None:
+        return _InProcess(combo, cfg.time_limit)
+    return _Isolated(combo, cfg.time_limit, cpus)
 
 
 class _Isolated:
@@ -72,12 +81,14 @@ class _Isolated:
     times exceed the repeat budget or a solve fails.
     """
 
-    def __init__(self, combo: Combination, time_limit: float) -> None:
+    def __init__(self, combo: Combination, time_limit: float, cpus: set[int] | None = None) -> None:
         from walkqp.backends.isolation import IsolatedAdapter
 
         extra = dict(combo.extra)
         spec = extra.pop("callable", None) or combo.backend
-        self.iso = IsolatedAdapter(spec, combo.variant, combo.settings, time_limit, extra)
+        self.iso = IsolatedAdapter(
+            spec, combo.variant, combo.settings, time_limit, extra, cpus=cpus
+        )
 
     def reset(self) -> None:
         self.iso.reset()

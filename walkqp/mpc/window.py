@@ -221,6 +221,34 @@ class WindowBuilder:
             name=name,
         )
 
+    def rebuild(self, qp: WindowQP) -> WindowQP:
+        """The window ``qp`` built again from its own state: the update a controller runs each period.
+
+        The grid start is ``t0 = t_1 - T_1`` of the layout; a window with fixed
+        jerks (``fast``, eq. 16c) gets them back from its equality rows
+        ``U^x_j = b_j``, ``U^y_j = b_{n + j}``.
+        """
+        lay = qp.layout
+        t0 = float(lay.sample_times[0] - lay.intervals[0])
+        n = lay.n_fixed
+        if n and qp.b is not None:
+            fixed = np.column_stack([qp.b[:n], qp.b[n : 2 * n]])
+            return self.build(t0, qp.state, index=qp.index, t_now=qp.t, fixed=fixed, name=qp.name)
+        t_now = qp.t if qp.t > t0 + 1e-12 else None
+        return self.build(t0, qp.state, index=qp.index, t_now=t_now, name=qp.name)
+
+    def precompute_all(self, t_end: float) -> int:
+        """Precompute the sampling data of every sequence used up to ``t_end``.
+
+        Variable sampling cycles through a fixed set of sequences; building them
+        all before a timed run keeps the first use of a sequence out of it.
+        Returns the number of sequences precomputed.
+        """
+        dt = self.scenario.sampling.control_dt
+        for k in range(int(round(t_end / dt)) + 1):
+            self.data(self.scheme.sequence(k * dt)[0])
+        return self.n_precomputed
+
     def zmp_reference(self, times: np.ndarray) -> np.ndarray:
         """Centre of the support polygon at each time (the S_ref of eq. 11)."""
         return self._centres[self.timeline.phase_index(times)]
