@@ -83,6 +83,7 @@ def _windows(name: str, ref: pd.DataFrame, rng: np.random.Generator) -> pd.DataF
                     "objective_error": 1e-12 * rng.random() if ok else 1e-3, "primal_residual": 1e-14 * rng.random(),
                     "dual_residual": np.nan, "duality_gap": np.nan, "zmp_violation_m": 0.0,
                     "mode": "replay", "repeats": 3, "reason": "" if ok else "iteration limit reached",
+                    "round": 0, "window_build_s": 2e-4, "step_s": t + 2e-4,
                 })  # fmt: skip
     return pd.DataFrame(rows)
 
@@ -220,7 +221,9 @@ def test_claims_equal_values_recomputed_from_the_csv(run: Path) -> None:
     assert measured("guess / fastest factorized") == pytest.approx(
         g / med(nom_win, "quadprog", "hot")
     )
-    assert measured("guess / oracle") == pytest.approx(g / med(nom_win, "walkqp", "oracle"))
+    assert measured("guess / oracle (nominal)") == pytest.approx(
+        g / med(nom_win, "walkqp", "oracle")
+    )
     assert measured("oracle / bare") == pytest.approx(
         med(nom_win, "walkqp", "oracle") / med(nom_win, "walkqp", "floor")
     )

@@ -129,8 +129,7 @@ def replay(
             with _pinned_parent() as worker_cpus:
                 for r in range(rounds):
                     build = time_builds(ro, indices, cfg.repeat)
-                    order = [timed[i] for i in np.random.default_rng(r).permutation(len(timed))]
-                    for b in order:
+                    for b in round_order(timed, r):
                         run(groups[b], r, build, worker_cpus)
         if untimed:
             build = time_builds(ro, indices, cfg.repeat)
@@ -146,6 +145,11 @@ def replay(
     finally:
         if bar is not None:
             bar.close()
+
+
+def round_order(backends: Sequence[str], round_: int) -> list[str]:
+    """The order the timed backends run in round ``round_``: a permutation seeded by the round."""
+    return [backends[i] for i in np.random.default_rng(round_).permutation(len(backends))]
 
 
 @contextlib.contextmanager

@@ -7,40 +7,24 @@ the figure this run measured, where it comes from and whether it holds.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from walkqp.backends import QPSOLVERS_BACKENDS
 from walkqp.report.tables import (
     HIGH,
     PAPER_WINDOW,
     ScenarioTables,
-    bool_column,
     entry_rows,
     int_list,
     load_tables,
     median_success_time,
 )
+from walkqp.report.targets import speed_targets
+from walkqp.report.verdicts import _check, _Claim
 
 # ====================================================================== claims
-
-
-@dataclass
-class _Claim:
-    claim: str
-    paper: str
-    measured: float = math.nan
-    source: str = ""
-    verdict: str = "n/a"
-
-
-def _check(c: _Claim, ok: Callable[[float], bool]) -> None:
-    if not math.isnan(c.measured):
-        c.verdict = "yes" if ok(c.measured) else "no"
 
 
 def _mode(values: pd.Series) -> tuple[float, str]:
@@ -242,108 +226,9 @@ def claims(out_dir: str | Path) -> pd.DataFrame:
         )
     _check(c, lambda m: m > 1.0)
     rows.append(c)
-    rows += _speed_targets(nom)
+    rows += speed_targets(out_dir)
 
     return pd.DataFrame(
-        [vars(r) for r in rows], columns=["claim", "paper", "measured", "source", "verdict"]
+        [vars(r) for r in rows],
+        columns=["claim", "paper", "measured", "source", "verdict", "spread"],
     )
-
-
-def _speed_targets(nom: ScenarioTables) -> list[_Claim]:
-    """The project's speed targets for the home-grown solver (not the paper's), on nominal.
-
-    Ratios of median per-window times of successful windows, high_accuracy,
-    measured side by side in this run: guess against the fastest qpsolvers
-    entry (target <= 1/5), against the fastest native dense solver given its
-    factorization (quadprog hot, pyqpmad hot; target < 1), guess/oracle
-    (target <= 1.5) and oracle against the bare equality-constrained solve on
-    the true active set (walkqp floor; target <= 2).
-    """
-    out: list[_Claim] = []
-    w = nom.windows
-
-    def med(backend: str, variant: str) -> float:
-        r = entry_rows(w, backend, variant)
-        return median_success_time(r) if r is not None else math.nan
-
-    def paired(a: str, b: str) -> float:
-        """Median over the windows both solved of time(a) / time(b), ``"backend/variant"`` names."""
-        ra, rb = (entry_rows(w, *e.split("/")) if e else None for e in (a, b))
-        if ra is None or rb is None:
-            return math.nan
-        j = ra[bool_column(ra["success"])].merge(
-            rb[bool_column(rb["success"])], on="window", suffixes=("_a", "_b")
-        )
-        r = pd.to_numeric(j["time_median_s_a"], errors="coerce") / pd.to_numeric(
-            j["time_median_s_b"], errors="coerce"
-        )
-        r = r[np.isfinite(r)]
-        return float(r.median()) if len(r) else math.nan
-
-    g, o, f = med("walkqp", "guess"), med("walkqp", "oracle"), med("walkqp", "floor")
-    best_qps = (math.nan, "")
-    best_native = (math.nan, "")
-    if w is not None:
-        for (b, v), _ in w[w["settings"] == HIGH].groupby(["backend", "variant"]):
-            t = med(b, v)
-            if (
-                b in QPSOLVERS_BACKENDS
-                and v in ("cold", "warm")
-                and t == t
-                and not t >= best_qps[0]
-            ):
-                best_qps = (t, f"{b}/{v}")
-            if (
-                (b, v) in (("quadprog", "hot"), ("pyqpmad", "hot"))
-                and t == t
-                and not t >= best_native[0]
-            ):
-                best_native = (t, f"{b}/{v}")
-    specs = [
-        (
-            "Median time walkqp guess / fastest qpsolvers entry (nominal)",
-            "<= 0.2 (project target)",
-            g,
-            best_qps[0],
-            f"walkqp/guess / {best_qps[1]}",
-            lambda m: m <= 0.2,
-        ),
-        (
-            "Median time walkqp guess / fastest factorized native dense solver (nominal)",
-            "< 1 (project target)",
-            g,
-            best_native[0],
-            f"walkqp/guess / {best_native[1]}",
-            lambda m: m < 1.0,
-        ),
-        (
-            "Median time walkqp guess / oracle (nominal)",
-            "<= 1.5 (project target)",
-            g,
-            o,
-            "walkqp/guess / walkqp/oracle",
-            lambda m: m <= 1.5,
-        ),
-        (
-            "Median time walkqp oracle / bare equality solve on the true active set (nominal)",
-            "<= 2 (project target)",
-            o,
-            f,
-            "walkqp/oracle / walkqp/floor",
-            lambda m: m <= 2.0,
-        ),
-    ]
-    for name, target, a, b, what, ok in specs:
-        c = _Claim(name, target)
-        if a == a and b == b and b > 0:
-            c.measured = a / b
-            pr = paired(*what.split(" / "))
-            c.source = (
-                f"nominal/windows.csv, {HIGH}: median time_median_s of successful windows, {what} "
-                f"({a * 1e3:.3g} ms / {b * 1e3:.3g} ms); median of the per-window ratios {pr:.3g}"
-            )
-        else:
-            c.source = f"not computed: {what} missing in nominal/windows.csv"
-        _check(c, ok)
-        out.append(c)
-    return out

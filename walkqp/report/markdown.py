@@ -95,7 +95,10 @@ def summary_markdown(summary: pd.DataFrame, settings: str) -> str:
         "median (ms)",
         "ratio",
         "p95 (ms)",
+        "p99 (ms)",
         "max (ms)",
+        "step median (ms)",
+        "step p99 (ms)",
         "sh. geo. mean (ms)",
         "iterations (mean / max)",
         "max objective error",
@@ -109,7 +112,10 @@ def summary_markdown(summary: pd.DataFrame, settings: str) -> str:
                 _fmt(r.time_median_s, "ms"),
                 _fmt(r.ratio, "ratio"),
                 _fmt(r.time_p95_s, "ms"),
+                _fmt(getattr(r, "time_p99_s", math.nan), "ms"),
                 _fmt(r.time_max_s, "ms"),
+                _fmt(getattr(r, "step_median_s", math.nan), "ms"),
+                _fmt(getattr(r, "step_p99_s", math.nan), "ms"),
                 _fmt(r.time_shgeom_s, "ms"),
                 f"{_fmt(r.iterations_mean, '1')} / {_fmt(r.iterations_max, 'int')}",
                 _fmt(r.objective_error_max, "e"),
@@ -117,7 +123,9 @@ def summary_markdown(summary: pd.DataFrame, settings: str) -> str:
         )
     return (
         md_table(header, body)
-        + f"\n\n{note} Sorted by median time; `-` = not exposed by the backend.\n"
+        + f"\n\n{note} Sorted by median time; `-` = not exposed by the backend. The step is the "
+        "controller's whole update: the window built from the new state (`window_build_s`) plus the "
+        "solve.\n"
     )
 
 

@@ -229,11 +229,14 @@ def _paper_report(
     try:
         cl = claims(out_dir)
         body = [
-            [r.claim, r.paper, _fmt(r.measured), r.verdict, r.source]
+            [r.claim, r.paper, _fmt(r.measured), r.verdict, r.spread or "", r.source]
             for r in cl.itertuples(index=False)
         ]
         doc.add(
-            md_table(["claim", "paper", "this run", "agrees", "computed from"], body, "llrcl"), ""
+            md_table(
+                ["claim", "paper", "this run", "agrees", "spread", "computed from"], body, "llrcll"
+            ),
+            "",
         )
         nc = int((cl["verdict"] == "n/a").sum())
         if nc:

@@ -28,7 +28,14 @@ from urllib.parse import unquote
 
 import pandas as pd
 
-from walkqp.report.tables import PAPER_DIR, SUMMARY_COLUMNS, WINDOWS_COLUMNS, discover_scenarios
+from walkqp.report.tables import (
+    PAPER_DIR,
+    STEP_COLUMNS,
+    STEP_SUMMARY_COLUMNS,
+    SUMMARY_COLUMNS,
+    WINDOWS_COLUMNS,
+    discover_scenarios,
+)
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _IMAGE = re.compile(r"!\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
@@ -136,8 +143,12 @@ def verify(root: str | Path) -> list[str]:
         problems.append(f"{root}: no scenario folder")
     for name in scenarios:
         d = root / name
-        problems += check_csv(d / "windows.csv", WINDOWS_COLUMNS, f"{name}/windows.csv")
-        problems += check_csv(d / "summary.csv", SUMMARY_COLUMNS, f"{name}/summary.csv")
+        problems += check_csv(
+            d / "windows.csv", WINDOWS_COLUMNS + STEP_COLUMNS, f"{name}/windows.csv"
+        )
+        problems += check_csv(
+            d / "summary.csv", SUMMARY_COLUMNS + STEP_SUMMARY_COLUMNS, f"{name}/summary.csv"
+        )
         if not (d / "report.md").is_file():
             problems.append(f"{name}/report.md: missing")
         else:
