@@ -28,6 +28,31 @@ previous window's final working set:
   inner side edge (the one facing the new foot) of the last sample of the
   previous single support becomes active too, and is guessed.
 
+End of the preview under variable sampling (III-E.2).  The intervals tell
+the schemes apart: a constant grid of T_N with its first interval split in
+T_N / T_1 (constant sampling when T_1 = T_N, III-E.1 otherwise) has exactly
+N = (t_N - t_1 + T_1) / T_N - 1 + T_N / T_1 samples; a finest-first
+sequence of {20, 40, 60} ms (N = 32) has not.  Under variable sampling the
+preview ends on a coarse grid that moves by T_1 per window while the support
+changes stay put, so the grid phase of the last support cycles through
+T_max / T_min = 3 windows and the end-of-preview constraints are set by that
+phase, not carried over from the previous window:
+
+- single support at the end: its outer side (the side away from the previous
+  foot) is active at the last sample when its first sample closes a shortest
+  interval (T_1, shorter than the interval after it: the sample whose interval
+  length changes, once every third window) and the support ends less than
+  3 T_N after the preview end, or when it ends exactly at the preview end;
+- double support seen by its one last sample only: the edge on the outer side
+  of the single support before it is active when that sample closes an
+  interval no shorter than the one before (T_max: again every third window).
+
+These two are irregular constraints in the paper's sense (tuned for alpha =
+10, beta = 2 as o3's companion below).  Under the split grid of III-E.1 and
+under III-E.2 the o3 back edge stays active (no release) and the outer side
+at a support ending exactly at the preview end is not guessed: both hold
+with constant sampling only.
+
 Feasible initial point (III-D, eq. 14).  Per axis ``U0 = Pzu^-1 (Z^f - Pzs
 x_hat)``: each ZMP sample Z^f_k is placed at the centroid of its polygon,
 on the midpoint of edge j if one row of the sample is guessed, or on the
@@ -106,6 +131,15 @@ def guess_active_set(
     last_poly = nl.sample_polygon.item(last_new)
     last_double = nl.sample_phase[last_new] == "double"
     times = nl.sample_times
+    ints = nl.intervals
+    t_end = times.item(last_new)
+    # the kind of sampling, from the intervals alone: a constant grid of T_N covers
+    # the preview (t_N - t_1 + T_1) with its first interval split into T_N / T_1
+    # (III-E.1; T_1 = T_N: constant sampling, ``uniform``), or not (III-E.2)
+    t_last, t_first = ints.item(last_new), ints.item(0)
+    span = t_end - times.item(0) + t_first
+    grid = abs(span / t_last - 1.0 + t_last / t_first - (last_new + 1)) < 1e-6
+    uniform = grid and abs(t_first - t_last) < 1e-12
     # one gather per attribute, then plain Python over the few rows
     ws = np.asarray(working_set, dtype=np.intp)
     ks = pl.row_sample[ws]
@@ -125,6 +159,8 @@ def guess_active_set(
     for k, poly, edge, tk in zip(ks_ws, polys, edges, tk_ws, strict=True):
         if k == last_prev and at_last == 1:
             # end-of-preview constraint: follows the end of the window
+            if not grid and (last_double or last_poly == poly):
+                continue  # variable sampling: the terminal rules below decide
             if last_poly == poly:
                 row = _row_of(new, last_new, poly, edge)
             elif last_double:
@@ -160,8 +196,39 @@ def guess_active_set(
     # the two rules below concern a single support at the end of the preview that is
     # new in this window or ends exactly there; in most windows neither applies
     new_foot = last_poly not in prev_span
-    ends_here = abs(geo.ends.item(last_poly) - times.item(last_new)) < 1e-9
-    if last_double or not (new_foot or ends_here):
+    to_end = geo.ends.item(last_poly) - t_end
+    ends_here = uniform and abs(to_end) < 1e-9
+    k0 = new_span[last_poly][0]
+    # variable sampling: the last support's first sample closes a shorter interval
+    # than the next one (its grid starts a full shortest interval after the change)
+    terminal = (
+        not grid
+        and k0 < last_new
+        and ints.item(k0) < ints.item(k0 + 1) - 1e-12
+        and ints.item(k0) <= ints.item(0) + 1e-12
+        and to_end < 3.0 * ints.item(last_new) - 1e-9
+    ) or (not grid and abs(to_end) < 1e-9)
+    if last_double:
+        # variable sampling: a double support seen by one sample only, closing an
+        # interval no shorter than the one before it, is pressed on its outer side
+        # (the side of the single support before it)
+        if (
+            not grid
+            and k0 == last_new
+            and last_new > 0
+            and ints.item(last_new) >= ints.item(k0 - 1) - 1e-12
+        ):
+            ps = nl.sample_polygon.item(k0 - 1)
+            before = [
+                p for p, (j0, _) in new_span.items() if p != ps and nl.sample_phase[j0] != "double"
+            ]
+            if before and nl.sample_phase[k0 - 1] != "double":
+                out_dir = _lateral(geo.centre[ps] - geo.centre[before[-1]])
+                row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, out_dir))
+                if row is not None:
+                    out.append(row)
+        return np.array(sorted(set(out)), dtype=np.intp)
+    if not (new_foot or ends_here or terminal):
         return np.array(sorted(set(out)), dtype=np.intp)
     phases = nl.sample_phase
     singles = [p for p, (k0, _) in new_span.items() if p != last_poly and phases[k0] != "double"]
@@ -183,13 +250,13 @@ def guess_active_set(
             if row is not None:
                 out.append(row)
         # ... and the back edge of that foot's o3 pair (at its first sample) is released
-        if len(singles) >= 2:
+        if uniform and len(singles) >= 2:
             back = _edge_towards(geo, before, geo.centre[last_poly] - geo.centre[singles[-2]], -1.0)
             row = _row_of(new, first_b, before, back)
             if row is not None and back != inner:
                 out = [r for r in out if r != row]
     # a single support ending exactly at the end of the preview: its outer side is active there
-    if singles and ends_here:
+    if singles and (ends_here or terminal):
         d = geo.centre[last_poly] - geo.centre[singles[-1]]
         row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
         if row is not None:
