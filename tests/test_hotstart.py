@@ -179,3 +179,59 @@ def test_floor_on_a_dependent_reference_set_is_a_failed_outcome(rollouts):
     out = ad.solve(w.qp, None, None)
     assert out.status == "singular" and not out.found and out.x is None
     assert "dependent rows" in out.reason
+
+
+def test_variable_sampling_guess_needs_no_change_in_95_percent_of_windows(rollouts):
+    """III-E.2: the end-of-preview rules follow the grid phase of the last support."""
+    for name, floor in (("variable", 0.95), ("fast", 0.98)):
+        changes = np.array([o.active_set_changes for o in _sequence(rollouts(name), "guess")])
+        assert np.mean(changes == 0) >= floor, (name, np.mean(changes == 0))
+        assert changes.max() <= 1
+
+
+def _guess_from_true(ro, i):
+    a, w = ro.windows[i - 1], ro.windows[i]
+    return guess_active_set(a.qp, a.active, w.qp, w.qp.geometry), w
+
+
+def test_variable_sampling_outer_side_re_enters_every_third_window(rollouts):
+    """The outer side of the last single support at the last sample, windows 33-35 of ``variable``.
+
+    Window 33 (t = 2.26): the last support (left foot, polygon 7, ends at 3.90) starts
+    with a 20 ms interval followed by 60 ms ones and ends 0.14 s < 3 x 60 ms after the
+    preview end: edge 1 (its outer side, +y) is active at the last sample (row 139).
+    Windows 34 and 35 start it with 40 and 60 ms: not active, although window 33 had it.
+    """
+    ro = rollouts("variable")
+    g, w = _guess_from_true(ro, 33)
+    lay = w.qp.layout
+    assert g.tolist() == w.active.tolist() == [7, 39, 40, 87, 104, 105, 139]
+    assert (lay.row_sample[139], lay.row_polygon[139], lay.row_edge[139]) == (31, 7, 1)
+    assert w.qp.geometry.normals[w.qp.geometry.start[7] + 1][1] > 0.99  # outer side of a left foot
+    k0 = lay.polygon_span[7][0]
+    assert np.allclose(lay.intervals[k0 : k0 + 2], [0.02, 0.06])
+    for i in (34, 35):
+        g, w = _guess_from_true(ro, i)
+        last = w.qp.layout.row_offsets[-1]
+        assert g.tolist() == w.active.tolist() and g.max() < last
+
+
+def test_variable_sampling_double_support_seen_by_one_long_sample(rollouts):
+    """Windows 81-84 of ``variable``: the double support 10 enters the preview's last sample.
+
+    Its one sample closes a 20, 40, 60 ms interval in windows 81-83 and shares the
+    support with a second sample in 84: only window 83 (60 ms, no shorter than the
+    interval before it) has the outer edge of the right foot (edge 4 of polygon 10, -y)
+    active, and the guess neither carries it into 84 nor takes the foot's own outer
+    side of window 80 into 81.
+    """
+    ro = rollouts("variable")
+    for i in (81, 82, 83, 84):
+        g, w = _guess_from_true(ro, i)
+        assert g.tolist() == w.active.tolist(), i
+    g, w = _guess_from_true(ro, 83)
+    lay, geo = w.qp.layout, w.qp.geometry
+    r = int(g.max())
+    assert (lay.row_sample[r], lay.row_polygon[r], lay.row_edge[r]) == (31, 10, 4)
+    assert geo.normals[geo.start[10] + 4][1] < -0.99
+    assert lay.polygon_span[10] == (31, 31) and lay.intervals[-1] >= lay.intervals[-2]
