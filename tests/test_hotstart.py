@@ -235,3 +235,21 @@ def test_variable_sampling_double_support_seen_by_one_long_sample(rollouts):
     assert (lay.row_sample[r], lay.row_polygon[r], lay.row_edge[r]) == (31, 10, 4)
     assert geo.normals[geo.start[10] + 4][1] < -0.99
     assert lay.polygon_span[10] == (31, 31) and lay.intervals[-1] >= lay.intervals[-2]
+
+
+def test_split_interval_inherits_the_edge_active_at_both_ends(rollouts):
+    """After the push of ``variable-perturbed`` the ZMP rides edge 1 of the right foot (polygon 9).
+
+    Window 132 has it active at 4.40 s and 4.46 s, adjacent samples closing a 20 ms and
+    a 60 ms interval; window 133's finer front sampling adds a sample at 4.42 s inside
+    that interval, and the guess puts the edge there too (row 29), which sliding by time
+    alone cannot give.
+    """
+    ro = rollouts("variable-perturbed")
+    g, w = _guess_from_true(ro, 133)
+    lay, play = w.qp.layout, ro.windows[132].qp.layout
+    assert g.tolist() == w.active.tolist()
+    assert 29 in g.tolist()
+    assert (lay.row_sample[29], lay.row_polygon[29], lay.row_edge[29]) == (7, 9, 1)
+    assert abs(lay.sample_times[7] - 4.42) < 1e-9
+    assert not np.any(np.abs(play.sample_times - 4.42) < 1e-9)  # not a sample of window 132

@@ -15,6 +15,11 @@ previous window's final working set:
   variable sampling the time t_k may fall inside a new, longer interval; the
   constraint goes to the sample closing that interval, if it has the same
   polygon.
+- split interval: when an edge is active at two adjacent samples and the new
+  window samples the interval between them more finely (variable sampling:
+  the fine front of the window grows), the new samples inside it get that
+  edge too (the ZMP rides the edge from one end to the other, as after a
+  push).
 - end of the preview: a constraint on the *last* sample is an artefact of the
   finite preview (it bounds the ZMP where the preview ends); it follows the
   end of the window rather than time.  If the new last sample has the same
@@ -156,6 +161,7 @@ def guess_active_set(
         nl.row_offsets.item,
     )
     out: list[int] = []
+    runs: dict[int, tuple[int, int]] = {}
     for k, poly, edge, tk in zip(ks_ws, polys, edges, tk_ws, strict=True):
         if k == last_prev and at_last == 1:
             # end-of-preview constraint: follows the end of the window
@@ -193,6 +199,15 @@ def guess_active_set(
             kn = bisect.bisect_left(times_l, tk - _TOL_T)
         if 0 <= kn <= last_new and sp_item(kn) == poly and rps_item(kn) > edge:
             out.append(off_item(kn) + edge)
+            # edge active at two adjacent samples whose interval the new window splits
+            # (its fine sampling grew): the ZMP rides the edge, so the new samples
+            # inside that interval have it active too
+            key = poly * 64 + edge
+            seen = runs.get(key)
+            if seen is not None and abs(seen[0] - k) == 1 and abs(seen[1] - kn) > 1:
+                for j in range(min(seen[1], kn) + 1, max(seen[1], kn)):
+                    out.append(off_item(j) + edge)
+            runs[key] = (k, kn)
     # the two rules below concern a single support at the end of the preview that is
     # new in this window or ends exactly there; in most windows neither applies
     new_foot = last_poly not in prev_span
