@@ -114,6 +114,11 @@ def _edge_towards(
     return int(np.argmax(sign * (geo.normals[s : s + c] @ direction)))
 
 
+def _rows(out: list[int]) -> np.ndarray:
+    """Sorted unique rows as an index array (numpy's default int is intp on 64-bit)."""
+    return np.array(sorted(set(out))) if out else np.zeros(0, dtype=np.intp)
+
+
 def guess_active_set(
     prev: WindowQP, working_set: np.ndarray, new: WindowQP, geo: GeometryTable
 ) -> np.ndarray:
@@ -155,11 +160,7 @@ def guess_active_set(
     t_left = new.t + _TOL_T
     times_l: list[float] | None = None
     # _row_of inlined for the loop (it runs for every row of the working set)
-    sp_item, rps_item, off_item = (
-        nl.sample_polygon.item,
-        nl.rows_per_sample.item,
-        nl.row_offsets.item,
-    )
+    sp_item, off_item = nl.sample_polygon.item, nl.row_offsets.item
     out: list[int] = []
     runs: dict[int, tuple[int, int]] = {}
     for k, poly, edge, tk in zip(ks_ws, polys, edges, tk_ws, strict=True):
@@ -197,32 +198,24 @@ def guess_active_set(
             if times_l is None:
                 times_l = times.tolist()
             kn = bisect.bisect_left(times_l, tk - _TOL_T)
-        if 0 <= kn <= last_new and sp_item(kn) == poly and rps_item(kn) > edge:
-            out.append(off_item(kn) + edge)
-            # edge active at two adjacent samples whose interval the new window splits
-            # (its fine sampling grew): the ZMP rides the edge, so the new samples
-            # inside that interval have it active too
-            key = poly * 64 + edge
-            seen = runs.get(key)
-            if seen is not None and abs(seen[0] - k) == 1 and abs(seen[1] - kn) > 1:
-                for j in range(min(seen[1], kn) + 1, max(seen[1], kn)):
-                    out.append(off_item(j) + edge)
-            runs[key] = (k, kn)
+            if kn > last_new or sp_item(kn) != poly:
+                continue  # (a sample of the same polygon has the same edges)
+        out.append(off_item(kn) + edge)
+        if grid:
+            continue  # a constant grid never splits an interval of the previous window
+        # edge active at two adjacent samples whose interval the new window splits
+        # (its fine sampling grew): the ZMP rides the edge, so the new samples
+        # inside that interval have it active too
+        key = poly * 64 + edge
+        seen = runs.get(key)
+        if seen is not None and abs(seen[0] - k) == 1 and abs(seen[1] - kn) > 1:
+            for j in range(min(seen[1], kn) + 1, max(seen[1], kn)):
+                out.append(off_item(j) + edge)
+        runs[key] = (k, kn)
     # the two rules below concern a single support at the end of the preview that is
     # new in this window or ends exactly there; in most windows neither applies
     new_foot = last_poly not in prev_span
-    to_end = geo.ends.item(last_poly) - t_end
-    ends_here = uniform and abs(to_end) < 1e-9
     k0 = new_span[last_poly][0]
-    # variable sampling: the last support's first sample closes a shorter interval
-    # than the next one (its grid starts a full shortest interval after the change)
-    terminal = (
-        not grid
-        and k0 < last_new
-        and ints.item(k0) < ints.item(k0 + 1) - 1e-12
-        and ints.item(k0) <= ints.item(0) + 1e-12
-        and to_end < 3.0 * ints.item(last_new) - 1e-9
-    ) or (not grid and abs(to_end) < 1e-9)
     if last_double:
         # variable sampling: a double support seen by one sample only, closing an
         # interval no shorter than the one before it, is pressed on its outer side
@@ -242,9 +235,23 @@ def guess_active_set(
                 row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, out_dir))
                 if row is not None:
                     out.append(row)
-        return np.array(sorted(set(out)), dtype=np.intp)
+        return _rows(out)
+    to_end = geo.ends.item(last_poly) - t_end
+    ends_here = uniform and abs(to_end) < 1e-9
+    # variable sampling: the last support's first sample closes a shortest interval,
+    # shorter than the next one (once every third window), and the support ends
+    # less than 3 T_N after the preview; or it ends exactly at the preview end
+    terminal = not grid and (
+        abs(to_end) < 1e-9
+        or (
+            k0 < last_new
+            and ints.item(k0) < ints.item(k0 + 1) - 1e-12
+            and ints.item(k0) <= ints.item(0) + 1e-12
+            and to_end < 3.0 * ints.item(last_new) - 1e-9
+        )
+    )
     if not (new_foot or ends_here or terminal):
-        return np.array(sorted(set(out)), dtype=np.intp)
+        return _rows(out)
     phases = nl.sample_phase
     singles = [p for p, (k0, _) in new_span.items() if p != last_poly and phases[k0] != "double"]
     # o3: a new single support became visible at the end of the preview
@@ -276,7 +283,7 @@ def guess_active_set(
         row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
         if row is not None:
             out.append(row)
-    return np.array(sorted(set(out)), dtype=np.intp)
+    return _rows(out)
 
 
 def feasible_point(
