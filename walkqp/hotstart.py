@@ -25,6 +25,7 @@ previous window's final working set:
   end of the window rather than time.  If the new last sample has the same
   polygon it is guessed on the new last sample; if the polygon changed to a
   double support, on the edge of the new polygon whose normal is closest.
+  (Under variable sampling the rules of the next paragraph decide instead.)
 - o3: when a new single support appears at the end of the preview, the two
   edges of the new foot facing away from the direction of travel (normal . d
   < 0 with d from the previous foot to the new one: the back edge and the
@@ -53,10 +54,11 @@ phase, not carried over from the previous window:
   interval no shorter than the one before (T_max: again every third window).
 
 These two are irregular constraints in the paper's sense (tuned for alpha =
-10, beta = 2 as o3's companion below).  Under the split grid of III-E.1 and
-under III-E.2 the o3 back edge stays active (no release) and the outer side
-at a support ending exactly at the preview end is not guessed: both hold
-with constant sampling only.
+10, beta = 2, as o3's companion above).  Two rules hold with constant
+sampling only: the release of the o3 back edge (under III-E.1 and III-E.2
+that edge stays active) and, under III-E.1, the outer side of a support
+ending exactly at the preview end (the split first interval leaves it
+inactive; III-E.2 has it through the first rule above).
 
 Feasible initial point (III-D, eq. 14).  Per axis ``U0 = Pzu^-1 (Z^f - Pzs
 x_hat)``: each ZMP sample Z^f_k is placed at the centroid of its polygon,
