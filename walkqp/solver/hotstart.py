@@ -15,11 +15,17 @@ previous window's final working set:
   variable sampling the time t_k may fall inside a new, longer interval; the
   constraint goes to the sample closing that interval, if it has the same
   polygon.
+- split interval: when an edge is active at two adjacent samples and the new
+  window samples the interval between them more finely (variable sampling:
+  the fine front of the window grows), the new samples inside it get that
+  edge too (the ZMP rides the edge from one end to the other, as after a
+  push).
 - end of the preview: a constraint on the *last* sample is an artefact of the
   finite preview (it bounds the ZMP where the preview ends); it follows the
   end of the window rather than time.  If the new last sample has the same
   polygon it is guessed on the new last sample; if the polygon changed to a
   double support, on the edge of the new polygon whose normal is closest.
+  (Under variable sampling the rules of the next paragraph decide instead.)
 - o3: when a new single support appears at the end of the preview, the two
   edges of the new foot facing away from the direction of travel (normal . d
   < 0 with d from the previous foot to the new one: the back edge and the
@@ -27,6 +33,32 @@ previous window's final working set:
   irregular companion seen on HRP-2-like gains (alpha = 10, beta = 2): the
   inner side edge (the one facing the new foot) of the last sample of the
   previous single support becomes active too, and is guessed.
+
+End of the preview under variable sampling (III-E.2).  The intervals tell
+the schemes apart: a constant grid of T_N with its first interval split in
+T_N / T_1 (constant sampling when T_1 = T_N, III-E.1 otherwise) has exactly
+N = (t_N - t_1 + T_1) / T_N - 1 + T_N / T_1 samples; a finest-first
+sequence of {20, 40, 60} ms (N = 32) has not.  Under variable sampling the
+preview ends on a coarse grid that moves by T_1 per window while the support
+changes stay put, so the grid phase of the last support cycles through
+T_max / T_min = 3 windows and the end-of-preview constraints are set by that
+phase, not carried over from the previous window:
+
+- single support at the end: its outer side (the side away from the previous
+  foot) is active at the last sample when its first sample closes a shortest
+  interval (T_1, shorter than the interval after it: the sample whose interval
+  length changes, once every third window) and the support ends less than
+  3 T_N after the preview end, or when it ends exactly at the preview end;
+- double support seen by its one last sample only: the edge on the outer side
+  of the single support before it is active when that sample closes an
+  interval no shorter than the one before (T_max: again every third window).
+
+These two are irregular constraints in the paper's sense (tuned for alpha =
+10, beta = 2, as o3's companion above).  Two rules hold with constant
+sampling only: the release of the o3 back edge (under III-E.1 and III-E.2
+that edge stays active) and, under III-E.1, the outer side of a support
+ending exactly at the preview end (the split first interval leaves it
+inactive; III-E.2 has it through the first rule above).
 
 Feasible initial point (III-D, eq. 14).  Per axis ``U0 = Pzu^-1 (Z^f - Pzs
 x_hat)``: each ZMP sample Z^f_k is placed at the centroid of its polygon,
@@ -84,6 +116,11 @@ def _edge_towards(
     return int(np.argmax(sign * (geo.normals[s : s + c] @ direction)))
 
 
+def _rows(out: list[int]) -> np.ndarray:
+    """Sorted unique rows as an index array (numpy's default int is intp on 64-bit)."""
+    return np.array(sorted(set(out))) if out else np.zeros(0, dtype=np.intp)
+
+
 def guess_active_set(
     prev: WindowQP, working_set: np.ndarray, new: WindowQP, geo: GeometryTable
 ) -> np.ndarray:
@@ -106,6 +143,15 @@ def guess_active_set(
     last_poly = nl.sample_polygon.item(last_new)
     last_double = nl.sample_phase[last_new] == "double"
     times = nl.sample_times
+    ints = nl.intervals
+    t_end = times.item(last_new)
+    # the kind of sampling, from the intervals alone: a constant grid of T_N covers
+    # the preview (t_N - t_1 + T_1) with its first interval split into T_N / T_1
+    # (III-E.1; T_1 = T_N: constant sampling, ``uniform``), or not (III-E.2)
+    t_last, t_first = ints.item(last_new), ints.item(0)
+    span = t_end - times.item(0) + t_first
+    grid = abs(span / t_last - 1.0 + t_last / t_first - (last_new + 1)) < 1e-6
+    uniform = grid and abs(t_first - t_last) < 1e-12
     # one gather per attribute, then plain Python over the few rows
     ws = np.asarray(working_set, dtype=np.intp)
     ks = pl.row_sample[ws]
@@ -116,15 +162,14 @@ def guess_active_set(
     t_left = new.t + _TOL_T
     times_l: list[float] | None = None
     # _row_of inlined for the loop (it runs for every row of the working set)
-    sp_item, rps_item, off_item = (
-        nl.sample_polygon.item,
-        nl.rows_per_sample.item,
-        nl.row_offsets.item,
-    )
+    sp_item, off_item = nl.sample_polygon.item, nl.row_offsets.item
     out: list[int] = []
+    runs: dict[int, tuple[int, int]] = {}
     for k, poly, edge, tk in zip(ks_ws, polys, edges, tk_ws, strict=True):
         if k == last_prev and at_last == 1:
             # end-of-preview constraint: follows the end of the window
+            if not grid and (last_double or last_poly == poly):
+                continue  # variable sampling: the terminal rules below decide
             if last_poly == poly:
                 row = _row_of(new, last_new, poly, edge)
             elif last_double:
@@ -155,14 +200,60 @@ def guess_active_set(
             if times_l is None:
                 times_l = times.tolist()
             kn = bisect.bisect_left(times_l, tk - _TOL_T)
-        if 0 <= kn <= last_new and sp_item(kn) == poly and rps_item(kn) > edge:
-            out.append(off_item(kn) + edge)
+            if kn > last_new or sp_item(kn) != poly:
+                continue  # (a sample of the same polygon has the same edges)
+        out.append(off_item(kn) + edge)
+        if grid:
+            continue  # a constant grid never splits an interval of the previous window
+        # edge active at two adjacent samples whose interval the new window splits
+        # (its fine sampling grew): the ZMP rides the edge, so the new samples
+        # inside that interval have it active too
+        key = poly * 64 + edge
+        seen = runs.get(key)
+        if seen is not None and abs(seen[0] - k) == 1 and abs(seen[1] - kn) > 1:
+            for j in range(min(seen[1], kn) + 1, max(seen[1], kn)):
+                out.append(off_item(j) + edge)
+        runs[key] = (k, kn)
     # the two rules below concern a single support at the end of the preview that is
     # new in this window or ends exactly there; in most windows neither applies
     new_foot = last_poly not in prev_span
-    ends_here = abs(geo.ends.item(last_poly) - times.item(last_new)) < 1e-9
-    if last_double or not (new_foot or ends_here):
-        return np.array(sorted(set(out)), dtype=np.intp)
+    k0 = new_span[last_poly][0]
+    if last_double:
+        # variable sampling: a double support seen by one sample only, closing an
+        # interval no shorter than the one before it, is pressed on its outer side
+        # (the side of the single support before it)
+        if (
+            not grid
+            and k0 == last_new
+            and last_new > 0
+            and ints.item(last_new) >= ints.item(k0 - 1) - 1e-12
+        ):
+            ps = nl.sample_polygon.item(k0 - 1)
+            before = [
+                p for p, (j0, _) in new_span.items() if p != ps and nl.sample_phase[j0] != "double"
+            ]
+            if before and nl.sample_phase[k0 - 1] != "double":
+                out_dir = _lateral(geo.centre[ps] - geo.centre[before[-1]])
+                row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, out_dir))
+                if row is not None:
+                    out.append(row)
+        return _rows(out)
+    to_end = geo.ends.item(last_poly) - t_end
+    ends_here = uniform and abs(to_end) < 1e-9
+    # variable sampling: the last support's first sample closes a shortest interval,
+    # shorter than the next one (once every third window), and the support ends
+    # less than 3 T_N after the preview; or it ends exactly at the preview end
+    terminal = not grid and (
+        abs(to_end) < 1e-9
+        or (
+            k0 < last_new
+            and ints.item(k0) < ints.item(k0 + 1) - 1e-12
+            and ints.item(k0) <= ints.item(0) + 1e-12
+            and to_end < 3.0 * ints.item(last_new) - 1e-9
+        )
+    )
+    if not (new_foot or ends_here or terminal):
+        return _rows(out)
     phases = nl.sample_phase
     singles = [p for p, (k0, _) in new_span.items() if p != last_poly and phases[k0] != "double"]
     # o3: a new single support became visible at the end of the preview
@@ -183,18 +274,18 @@ def guess_active_set(
             if row is not None:
                 out.append(row)
         # ... and the back edge of that foot's o3 pair (at its first sample) is released
-        if len(singles) >= 2:
+        if uniform and len(singles) >= 2:
             back = _edge_towards(geo, before, geo.centre[last_poly] - geo.centre[singles[-2]], -1.0)
             row = _row_of(new, first_b, before, back)
             if row is not None and back != inner:
                 out = [r for r in out if r != row]
     # a single support ending exactly at the end of the preview: its outer side is active there
-    if singles and ends_here:
+    if singles and (ends_here or terminal):
         d = geo.centre[last_poly] - geo.centre[singles[-1]]
         row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
         if row is not None:
             out.append(row)
-    return np.array(sorted(set(out)), dtype=np.intp)
+    return _rows(out)
 
 
 def feasible_point(
