@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 EXIT_OK, EXIT_FAILURES, EXIT_BAD_INPUT = 0, 1, 2
-SUBCOMMANDS = ("run", "list", "export", "report", "scale")
+SUBCOMMANDS = ("run", "list", "export", "report", "scale", "sweep")
 
 
 def _err(msg: str) -> None:
@@ -199,6 +199,20 @@ def cmd_scale(args: argparse.Namespace) -> int:
     return main_scale(Ns, args.solvers, settings, args.repeat, Path(args.out), args.windows)
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from walkqp.sweep_run import main as sweep_main
+
+    return sweep_main(
+        args.sweep,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        out=args.out,
+        resume=args.resume,
+        quick=args.quick,
+        progress=not args.no_progress,
+    )
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from walkqp.scenario import builtin_scenarios
 
@@ -275,6 +289,24 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--windows", type=int, default=40, help="windows per N")
     sc.add_argument("--out", default="results")
     sc.set_defaults(func=cmd_scale)
+    sw = sub.add_parser(
+        "sweep", help="a sweep file's cells x backend groups on Dask (walkqp.sweep_run)"
+    )
+    sw.add_argument("sweep", help="sweep file: built-in name (sweeps/) or path")
+    where = sw.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers", type=int, help="local cluster worker processes (default: one per core)"
+    )
+    where.add_argument(
+        "--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786"
+    )
+    sw.add_argument("--out", default="results", help="output folder; rows go to OUT/sweep/NAME/")
+    sw.add_argument("--resume", action="store_true", help="skip the tasks whose file exists")
+    sw.add_argument(
+        "--quick", action="store_true", help="the sweep's [quick] subset (what CI runs)"
+    )
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.set_defaults(func=cmd_sweep)
     sub.add_parser("list", help="scenarios, solver sets and installed backends").set_defaults(
         func=cmd_list
     )
