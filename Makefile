@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MPLBACKEND := Agg
 
-.PHONY: bench test lint quick closed-loop scale clean
+.PHONY: bench test lint quick closed-loop scale sweep clean
 
 $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,14 @@ closed-loop: $(STAMP)
 
 scale: $(STAMP)
 	$(BIN)/walkqp-bench scale --solvers quick --n 16,25,50,75,100,150,200 --windows 20 --out results $(OK1)
+
+# The push-recovery sweep (sweeps/push-recovery.toml: 8 directions x 5 magnitudes x 3 gait
+# instants, 360 tasks) on a Dask LocalCluster, one single-threaded worker process per core:
+# about 10 CPU-s per cell, so about 10 minutes on 2 free cores.  The dense grid of issue 13
+# (8 x 10 x 3, the paper's solver set) is sweeps/push-recovery-dense.toml: about 75 CPU-minutes,
+# for a cluster (README, "Sweeps").  Results in results/sweep/push-recovery/.
+sweep: $(STAMP)
+	$(BIN)/walkqp-bench sweep push-recovery --out results $(OK1)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -80,6 +81,7 @@ def recovery_boundary(
                 "largest_recovered": float(mags[k - 1]) if k > 0 else 0.0,
                 "max_recovered": float(mags[rec].max()) if rec.any() else 0.0,
                 "n_magnitudes": int(len(g)),
+                "n_max": float(mags.max()),
             }
         )
     return pd.DataFrame(rows)
@@ -91,13 +93,17 @@ def fig_push_map(bound: pd.DataFrame, angle: str, others: Sequence[str], path: P
     n = len(panels)
     cols = min(3, n)
     rows = math.ceil(n / cols)
-    fig = Figure(figsize=(4.2 * cols, 4.2 * rows))
+    fig = Figure(figsize=(4.2 * cols, 4.2 * rows + 0.9))
     styles = ["-", "--", ":", "-."]
     colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
+    rmax = (
+        float(bound["n_max"].max()) if "n_max" in bound else float(bound["largest_recovered"].max())
+    )
+    other_vals = list(dict.fromkeys(map(tuple, bound[list(others)].to_numpy()))) if others else [()]
+    handles: dict[str, Any] = {}
     for i, ((backend, budget), g) in enumerate(panels):
         ax = fig.add_subplot(rows, cols, i + 1, projection="polar")
         variants = list(dict.fromkeys(g["variant"] + "/" + g["settings"]))
-        other_vals = list(dict.fromkeys(map(tuple, g[list(others)].to_numpy()))) if others else [()]
         for vi, v in enumerate(variants):
             for oi, ov in enumerate(other_vals):
                 m = g["variant"] + "/" + g["settings"] == v
@@ -109,28 +115,33 @@ def fig_push_map(bound: pd.DataFrame, angle: str, others: Sequence[str], path: P
                 th = np.radians(h[angle].to_numpy(float))
                 r = h["largest_recovered"].to_numpy(float)
                 th, r = np.append(th, th[0]), np.append(r, r[0])
-                label = v + (
-                    ""
-                    if not others
-                    else " "
-                    + ", ".join(f"{k.split('.')[-1]}={x}" for k, x in zip(others, ov, strict=True))
+                other = ", ".join(
+                    f"{k.split('.')[-1]} {x}" for k, x in zip(others, ov, strict=True)
                 )
-                ax.plot(
+                label = f"{v}" + (f", {other}" if other else "")
+                (line,) = ax.plot(
                     th,
                     r,
                     ls=styles[vi % len(styles)],
                     color=colors[oi % len(colors)],
                     marker="o",
                     ms=3,
-                    label=label,
                 )
+                handles.setdefault(label, line)
+        ax.set_rlim(0, rmax * 1.05 if rmax > 0 else 1.0)
         ax.set_title(f"{backend}, budget {budget}", fontsize=9)
         ax.tick_params(labelsize=7)
-        if i == 0:
-            ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.05, 1.0))
+    fig.legend(
+        list(handles.values()),
+        list(handles),
+        loc="lower center",
+        ncol=min(4, len(handles)),
+        fontsize=7,
+    )
     fig.suptitle(
         "Largest recovered push (m/s) per direction (0 deg = forward, 90 deg = left)", fontsize=10
     )
+    fig.subplots_adjust(bottom=0.9 / (4.2 * rows + 0.9) + 0.08)
     return _save(fig, path)
 
 
@@ -152,8 +163,8 @@ def fig_gains(g: pd.DataFrame, path: Path) -> Path:
         im = ax.imshow(pv.to_numpy(float), origin="lower", aspect="auto", cmap="viridis")
         ax.set_xticks(range(len(pv.columns)), [f"{v:g}" for v in pv.columns], fontsize=7)
         ax.set_yticks(range(len(pv.index)), [f"{v:g}" for v in pv.index], fontsize=7)
-        ax.set_xlabel("alpha (jerk weight)")
-        ax.set_ylabel("beta (velocity weight)")
+        ax.set_xlabel("alpha (CoM velocity weight)")
+        ax.set_ylabel("beta (CoM position-reference weight)")
         ax.set_title(title, fontsize=9)
         for (yi, xi), val in np.ndenumerate(pv.to_numpy(float)):
             if val == val:
