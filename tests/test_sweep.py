@@ -233,3 +233,73 @@ def test_cli_sweep_writes_the_report(tmp_path):
     assert (folder / "gains.png").stat().st_size > 0
     rows = pd.read_csv(folder / "rows.csv")
     assert len(rows) == 2 * 3
+
+
+# ------------------------------------------------------------------ report (synthetic rows)
+
+
+def test_recovery_boundary_stops_at_the_first_fall():
+    from walkqp.sweep_report import recovery_boundary
+
+    a, n = "pushes.0.velocity.angle_deg", "pushes.0.velocity.norm"
+    rec = {0: [True, True, False, True], 90: [False, True, True, True], 180: [True] * 4}
+    rows = [
+        {a: ang, n: m, "backend": "walkqp", "variant": "guess", "recovered": ok}
+        for ang, oks in rec.items()
+        for m, ok in zip([0.4, 0.1, 0.3, 0.2], [oks[3], oks[0], oks[2], oks[1]], strict=True)
+    ]
+    b = recovery_boundary(pd.DataFrame(rows), a, n, ["backend", "variant"]).set_index(a)
+    # 0 deg: 0.1 and 0.2 recovered, 0.3 fell: boundary 0.2 although 0.4 recovered again
+    assert b.loc[0, "largest_recovered"] == 0.2 and b.loc[0, "max_recovered"] == 0.4
+    assert b.loc[90, "largest_recovered"] == 0.0  # the smallest push already fell
+    assert b.loc[180, "largest_recovered"] == 0.4
+
+
+def test_report_draws_the_push_map_and_the_horizon_figure(tmp_path):
+    from walkqp.sweep_report import write_report
+
+    rows = []
+    for w in (124, 157):
+        for ang in (0.0, 90.0, 180.0, 270.0):
+            for m in (0.1, 0.3):
+                for b, v in (("walkqp", "guess"), ("quadprog", "hot")):
+                    rows.append(
+                        {
+                            "pushes.0.window": w,
+                            "pushes.0.velocity.angle_deg": ang,
+                            "pushes.0.velocity.norm": m,
+                            "mpc.preview": 1.5,
+                            "N": 75,
+                            "backend": b,
+                            "variant": v,
+                            "settings": "high_accuracy",
+                            "budget": "none",
+                            "mode": "closed-loop",
+                            "recovered": m < 0.2 or ang == 0.0,
+                            "backend_failed": False,
+                            "status": "complete",
+                            "failure_reason": "",
+                            "task_id": f"t{w}{ang}{m}{b}",
+                            "env_id": "e",
+                            "host": "h",
+                            "cpu": "c",
+                            "cores": 2,
+                            "python": "3.11",
+                            "numpy": "2",
+                            "success_rate": 1.0,
+                            "time_median_s": 1e-4,
+                            "iterations_mean": 3.0,
+                            "guess_hit_rate": 0.9,
+                            "n_active_mean": 5.0,
+                        }
+                    )
+    table = pd.DataFrame(rows)
+    paths = write_report(tmp_path, table)
+    names = {p.name for p in paths}
+    assert {"push_recovery.png", "push_recovery.csv", "report.md", "rows.csv"} <= names
+    assert {"horizon.png", "horizon.csv"} <= names  # mpc.preview is an axis column too
+    bound = pd.read_csv(tmp_path / "push_recovery.csv")
+    fwd = bound[bound["pushes.0.velocity.angle_deg"] == 0.0]["largest_recovered"]
+    side = bound[bound["pushes.0.velocity.angle_deg"] == 90.0]["largest_recovered"]
+    assert (fwd == 0.3).all() and (side == 0.1).all()
+    assert "same host" in (tmp_path / "report.md").read_text()

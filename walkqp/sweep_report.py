@@ -186,13 +186,28 @@ def fig_horizon(t: pd.DataFrame, path: Path) -> Path:
     fig = Figure(figsize=(13, 3.8))
     axes = [fig.add_subplot(1, 3, i + 1) for i in range(3)]
     per = "sampling.period" if "sampling.period" in t.columns else None
+    from walkqp.figures import backend_color, variant_marker, variant_style
+
+    periods = sorted(t[per].unique()) if per else [None]
+    fills = ["full", "none", "left", "bottom"]
     for key, g in t.groupby(["backend", "variant", "settings", *([per] if per else [])], sort=True):
         g = g.sort_values("N")
-        lab = "/".join(map(str, key[:2])) + (f" T={key[3]:g}" if per else "")
+        b, v = key[0], key[1]
+        lab = f"{b}/{v}" + (f" T={key[3]:g}" if per else "")
+        fill = fills[periods.index(key[3]) % len(fills)] if per else "full"
         for ax, col in zip(
             axes, ("time_median_s", "iterations_mean", "guess_hit_rate"), strict=True
         ):
-            ax.plot(g["N"], g[col], marker="o", ms=3, label=lab)
+            ax.plot(
+                g["N"],
+                g[col],
+                color=backend_color(b),
+                ls=variant_style(v),
+                marker=variant_marker(v),
+                fillstyle=fill,
+                ms=4,
+                label=lab,
+            )
     for ax, yl in zip(
         axes,
         ("median solve time (s)", "mean iterations", "share of windows with no change"),
@@ -202,7 +217,12 @@ def fig_horizon(t: pd.DataFrame, path: Path) -> Path:
         ax.set_ylabel(yl)
         ax.set_xscale("log")
     axes[0].set_yscale("log")
-    axes[2].legend(fontsize=6, loc="best")
+    axes[1].set_yscale("log")
+    axes[2].legend(fontsize=6, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    fig.suptitle(
+        "Against N: one colour per backend, line and marker per variant, fill per sampling period",
+        fontsize=9,
+    )
     return _save(fig, path)
 
 
@@ -228,7 +248,12 @@ def write_report(folder: Path, table: pd.DataFrame, spec: SweepSpec | None = Non
         paths.append(write_text(folder / "report.md", "# Sweep\n\nNo finished task.\n"))
         return paths
     paths.append(write_csv(folder / "rows.csv", table))
-    axis_keys = [a.key for a in spec.axes] if spec is not None else []
+    if spec is not None:
+        axis_keys = [a.key for a in spec.axes]
+    else:  # rebuilt from the rows alone: the axis columns are those that are not row columns
+        from walkqp.sweep_run import ROW_COLUMNS
+
+        axis_keys = [c for c in table.columns if c not in ROW_COLUMNS]
     name = spec.name if spec is not None else folder.name
     lines = [f"# Sweep `{name}`", ""]
     if spec is not None and spec.description:
