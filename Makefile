@@ -36,7 +36,7 @@ scale: $(STAMP)
 
 # The push-recovery sweep (sweeps/push-recovery.toml: 8 directions x 5 magnitudes x 3 gait
 # instants, 360 tasks) on a Dask LocalCluster, one single-threaded worker process per core:
-# about 10 CPU-s per cell, so about 10 minutes on 2 free cores.  The dense grid of issue 13
+# 10-11 CPU-s per cell measured (user + sys of quick runs), so about 11 minutes on 2 free cores.  The dense grid of issue 13
 # (8 x 10 x 3, the paper's solver set) is sweeps/push-recovery-dense.toml: about 75 CPU-minutes,
 # for a cluster (README, "Sweeps").  Results in results/sweep/push-recovery/.
 sweep: $(STAMP)

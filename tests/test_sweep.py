@@ -197,7 +197,7 @@ def test_resumed_on_two_workers_equals_uninterrupted_on_one(tmp_path, one_worker
     after = {p.name: p.stat().st_mtime_ns for p in tdir.glob("*.parquet")}
     assert len(after) == 8 and all(after[k] == v for k, v in before.items())  # not rerun
     keys = ["mpc.alpha", "mpc.beta", "backend", "variant", "settings", "budget"]
-    assert not full.duplicated(keys).any()
+    assert len(full) == 4 * 3 and not full.duplicated(keys).any()
     pd.testing.assert_frame_equal(non_timing(full), non_timing(ref))
     # the folder is one Parquet dataset
     assert len(pd.read_parquet(tdir)) == len(full)
