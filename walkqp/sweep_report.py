@@ -396,7 +396,9 @@ def write_report(folder: Path, table: pd.DataFrame, spec: SweepSpec | None = Non
         else:
             lines += ["No walkqp/cold rows.", ""]
     if "mpc.preview" in axis_keys:
-        paths.append(fig_horizon(table, folder / "horizon.png"))
+        env = table["env_id"].value_counts().index[0]
+        same = table[table["env_id"] == env]
+        paths.append(fig_horizon(same, folder / "horizon.png"))
         cols = [c for c in ("sampling.period", "mpc.preview") if c in table.columns]
         tab = table[
             [
@@ -419,6 +421,13 @@ def write_report(folder: Path, table: pd.DataFrame, spec: SweepSpec | None = Non
             "## Horizon: time, iterations and guess hit rate against N",
             "",
             TIME_NOTE,
+            "",
+            f"The figure shows the {len(same)} rows of environment `{env}` (the most common"
+            + (
+                f"; {len(table) - len(same)} rows of other environments are only in the table)."
+                if len(same) < len(table)
+                else ", and the only one)."
+            ),
             "",
             "![horizon](horizon.png)",
             "",
