@@ -1635,6 +1635,8 @@ def _register_builtins() -> None:
         register(b, "hot", fac, _requires_module(_MODULE_OF[b]))
     for v in ("cold", "guess", "oracle", "floor"):
         register("walkqp", v, _homegrown_factory, _requires_module("walkqp.homegrown"))
+    # native hot adapters in their own modules (walkqp/<name>_adapter.py)
+    register("highs", "hot", "walkqp.highs_adapter:make_adapter", _requires_module("highspy"))
     # qpOASES through the project's own binding (native/qpoases_shim), not qpsolvers
     for v in ("cold", "hot"):
         register(
