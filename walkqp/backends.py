@@ -1637,6 +1637,7 @@ def _register_builtins() -> None:
         register("walkqp", v, _homegrown_factory, _requires_module("walkqp.homegrown"))
     # native hot adapters in their own modules (walkqp/<name>_adapter.py)
     register("highs", "hot", "walkqp.highs_adapter:make_adapter", _requires_module("highspy"))
+    register("piqp", "hot", "walkqp.piqp_adapter:make_adapter", _requires_module("piqp"))
     # qpOASES through the project's own binding (native/qpoases_shim), not qpsolvers
     for v in ("cold", "hot"):
         register(
