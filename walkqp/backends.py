@@ -367,6 +367,8 @@ PROFILES: dict[str, float | None] = {
 NATIVE_TIME_LIMIT: dict[str, str] = {
     "clarabel": "time_limit",
     "daqp": "time_limit",
+    "gurobi": "TimeLimit",
+    "sip": "time_limit",
     "highs": "time_limit",
     "osqp": "time_limit",
     "qpalm": "time_limit",
@@ -414,6 +416,15 @@ def _accuracy_settings(backend: str, eps: float) -> dict[str, Any]:
         },
         "qpalm": {"eps_abs": eps, "eps_rel": 0.0},
         "scs": {"eps_abs": eps, "eps_rel": 0.0},
+        # Gurobi: its minimum FeasibilityTol / OptimalityTol is 1e-9
+        "gurobi": {
+            "FeasibilityTol": max(eps, 1e-9),
+            "OptimalityTol": max(eps, 1e-9),
+            "BarConvTol": eps,
+        },
+        "kvxopt": {"feastol": eps, "abstol": eps, "reltol": eps},
+        "qtqp": {"tol_feas": eps, "tol_gap_abs": eps, "tol_gap_rel": 0.0},
+        "sip": {"eps_abs": eps, "eps_rel": 0.0},
         # Active-set solvers without a tolerance that matters here:
         "quadprog": {},
         "pyqpmad": {},
@@ -454,13 +465,18 @@ def solver_settings(
     proxqp     same names as piqp
     qpalm      eps_abs = eps; eps_rel = 0
     scs        eps_abs = eps; eps_rel = 0
+    gurobi     FeasibilityTol, OptimalityTol = max(eps, 1e-9); BarConvTol = eps
+    kvxopt     feastol, abstol, reltol = eps (as cvxopt)
+    qtqp       tol_feas, tol_gap_abs = eps; tol_gap_rel = 0
+    sip        eps_abs = eps; eps_rel = 0
     quadprog   (none)
     pyqpmad    (none)
     =========  ===============================================================
 
     ``time_limit`` (seconds) is added under :data:`NATIVE_TIME_LIMIT`'s name
-    for the backends that have one (clarabel, daqp, highs, osqp, qpalm:
-    ``time_limit``; scs: ``time_limit_secs``) when it is finite and positive.
+    for the backends that have one (clarabel, daqp, highs, osqp, qpalm, sip:
+    ``time_limit``; scs: ``time_limit_secs``; gurobi: ``TimeLimit``) when it
+    is finite and positive.
     ``extra_settings`` override everything.
     """
     if settings_profile not in PROFILES:
@@ -734,6 +750,10 @@ QPSOLVERS_BACKENDS: tuple[str, ...] = (
     "quadprog",
     "pyqpmad",
     "scs",
+    "gurobi",
+    "kvxopt",
+    "qtqp",
+    "sip",
 )
 
 #: Whether each qpsolvers 4.13 wrapper really forwards ``initvals``, with the
@@ -767,6 +787,10 @@ WARM_START_EVIDENCE: dict[str, tuple[bool, str]] = {
     "highs": (False, "warns 'warm-start values are not available for this solver'"),
     "piqp": (False, "warns 'warm-start values are ignored by PIQP'"),
     "quadprog": (False, "warns 'warm-start values are ignored by quadprog'"),
+    "gurobi": (False, "warns 'warm-start values are ignored by this wrapper'"),
+    "kvxopt": (True, "initvals={'x': ...} -> coneqp copies x (the cvxopt wrapper's code)"),
+    "qtqp": (False, "initvals never reach QTQP.solve (warns 'ignored' when verbose)"),
+    "sip": (True, "initial_primal = initvals -> sip.Solver.solve(initial_primal)"),
 }
 
 _ALIASES = {"qpmad": "pyqpmad", "highspy": "highs", "proxsuite": "proxqp"}
@@ -782,8 +806,10 @@ def _qpsolvers_iterations(backend: str, extras: dict) -> tuple[int | None, int |
             iact = np.asarray(extras.get("iact", []))
             drops = int(it[1])
             return int(it[0]), int(np.count_nonzero(iact > 0)) + 2 * drops
-        if backend == "cvxopt":
+        if backend in ("cvxopt", "kvxopt"):
             return int(extras["iterations"]), None
+        if backend == "sip":
+            return int(extras["sip_output"].num_iterations), None
         if backend in ("ecos", "scs"):
             return int(extras["iter"]), None
         if backend == "pyqpmad":
@@ -798,8 +824,10 @@ def _raw_status(backend: str, extras: dict) -> str:
     try:
         if backend in ("osqp", "proxqp", "piqp", "qpalm"):
             return str(extras["info"].status)
-        if backend in ("clarabel", "cvxopt", "scs"):
+        if backend in ("clarabel", "cvxopt", "kvxopt", "scs", "qtqp", "gurobi"):
             return str(extras["status"])
+        if backend == "sip":
+            return str(extras["sip_output"].exit_status)
         if backend == "ecos":
             return f"{extras.get('exitFlag')}: {extras.get('infostring', '')}"
     except (KeyError, TypeError, AttributeError):
@@ -1566,6 +1594,10 @@ _MODULE_OF = {
     "quadprog": "quadprog",
     "pyqpmad": "pyqpmad",
     "scs": "scs",
+    "gurobi": "gurobipy",
+    "kvxopt": "kvxopt",
+    "qtqp": "qtqp",
+    "sip": "sip_qp_python",
 }
 
 _QPSOLVERS_AVAILABLE: list[str] | None = None
@@ -1612,6 +1644,23 @@ def _qpsolvers_factory(backend: str) -> Factory:
     return factory
 
 
+def _gurobi_license() -> str | None:
+    from walkqp.gurobi_adapter import gurobi_unavailable  # lazy: starts a Gurobi Env
+
+    return gurobi_unavailable()
+
+
+def _both(*checks: Callable[[], str | None]) -> Callable[[], str | None]:
+    def check() -> str | None:
+        for c in checks:
+            reason = c()
+            if reason is not None:
+                return reason
+        return None
+
+    return check
+
+
 def _homegrown_factory(variant: str, settings: dict) -> Adapter:
     from walkqp import homegrown  # lazy: written elsewhere
 
@@ -1638,6 +1687,10 @@ def _register_builtins() -> None:
     # native hot adapters in their own modules (walkqp/<name>_adapter.py)
     register("highs", "hot", "walkqp.highs_adapter:make_adapter", _requires_module("highspy"))
     register("piqp", "hot", "walkqp.piqp_adapter:make_adapter", _requires_module("piqp"))
+    # Gurobi: skipped with a note when gurobipy is missing or its license is refused
+    grb = _both(_requires_qpsolvers("gurobi"), _gurobi_license)
+    register("gurobi", "cold", _qpsolvers_factory("gurobi"), grb)
+    register("gurobi", "hot", "walkqp.gurobi_adapter:make_adapter", grb)
     # qpOASES through the project's own binding (native/qpoases_shim), not qpsolvers
     for v in ("cold", "hot"):
         register(

@@ -151,9 +151,7 @@ class HighsHotAdapter(BaseAdapter):
         inf = hs.kHighsInf
         h.addVars(n, np.full(n, -inf), np.full(n, inf))
         P = spa.triu(spa.csc_matrix(qp.P), format="csc")
-        h.passHessian(
-            n, P.nnz, 1, P.indptr.astype(np.int32), P.indices.astype(np.int32), P.data
-        )
+        h.passHessian(n, P.nnz, 1, P.indptr.astype(np.int32), P.indices.astype(np.int32), P.data)
         return h
 
     def _start(
