@@ -207,14 +207,11 @@ def cmd_list(args: argparse.Namespace) -> int:
 
     print("solver sets:", ", ".join(builtin_solver_sets()))
     from walkqp import backends
+    from walkqp.backend_info import format_table
 
     ok, skipped = backends.list_backends()
-    print("backends (variants):")
-    names: dict[str, list[str]] = {}
-    for b, v in ok:
-        names.setdefault(b, []).append(v)
-    for b, vs in names.items():
-        print(f"  {b}: {', '.join(vs)}")
+    print("backends (installed variants, native iteration/time budgets, license, what hot reuses):")
+    print("\n".join("  " + line for line in format_table().splitlines()))
     for b, v, why in skipped:
         print(f"  skipped {b} ({v}): {why}")
     return EXIT_OK
