@@ -81,7 +81,9 @@ def test_highs_hot_starts_from_previous_window(nominal_windows):
     assert all(o.info["start"] in ("shifted", "eq14") for o in hot[1:])
     assert not any(o.info.get("fallback") for o in hot)
     fewer = sum(h.iterations < c.iterations for h, c in zip(hot[1:], cold[1:], strict=True))
-    assert fewer >= 0.9 * (N_WINDOWS - 1), [(h.iterations, c.iterations) for h, c in zip(hot, cold)]
+    assert fewer >= 0.9 * (N_WINDOWS - 1), [
+        (h.iterations, c.iterations) for h, c in zip(hot, cold, strict=True)
+    ]
     assert sum(o.iterations for o in hot[1:]) < 0.2 * sum(o.iterations for o in cold[1:])
     # the model (columns, Hessian) is kept: set up on the first window only
     assert [o.info["setup"] for o in hot] == [True] + [False] * (N_WINDOWS - 1)
