@@ -249,3 +249,18 @@ def test_list_prints_versions_budgets_and_licenses(capsys):
         assert BI.info(b).license.split()[0] in line
     if _available("highs"):
         assert "qp_iteration_limit" in lines["highs"] and "time_limit" in lines["highs"]
+
+
+def test_report_backend_section_from_the_run_environment():
+    from walkqp.report import _backend_section
+
+    rows = BI.backend_table()
+    lines = _backend_section({"backends": rows})
+    assert lines[0] == "## Backends"
+    body = [line for line in lines if line.startswith("| ") and not line.startswith("| backend")]
+    assert len(body) == len(rows)
+    for r, line in zip(rows, body, strict=True):
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert cells[0] == r["backend"] and cells[1] == r["version"]
+        assert cells[4] == r["iterations"] and cells[5] == r["time"] and cells[6] == r["license"]
+    assert _backend_section({}) == []  # runs recorded before the table existed

@@ -1409,6 +1409,22 @@ def _paper_report(
 # ====================================================================== index
 
 
+def _backend_section(env: dict[str, Any]) -> list[str]:
+    """The run's backend table (``environment.json["backends"]``), if recorded."""
+    from walkqp.backend_info import markdown_table
+
+    rows = env.get("backends")
+    if not isinstance(rows, list) or not rows:
+        return []
+    try:
+        table = markdown_table(rows)
+    except (KeyError, TypeError, AttributeError):
+        return []
+    return ["## Backends", "", "Installed when the run started; budgets are the solvers' own "
+            "options (a backend without a time budget is stopped from outside).", "",
+            *table, ""]  # fmt: skip
+
+
 def _readme(
     out_dir: Path,
     present: list[str],
@@ -1464,6 +1480,7 @@ def _readme(
             f"Requested but absent from the results folder: {', '.join(requested_missing)}.",
             "",
         ]
+    lines += _backend_section(env)
     lines += ["## The paper", "", f"[The paper's claims and Figs. 1-4]({PAPER_DIR}/report.md)", ""]
     figs = sorted((out_dir / PAPER_DIR).glob("fig*.png"))
     lines += [f"- [{p.stem}]({PAPER_DIR}/{p.name})" for p in figs]

@@ -490,6 +490,10 @@ def environment(cfg: RunConfig, solver_set: SolverSet) -> dict[str, Any]:
         "scs",
         "qpalm",
         "pyqpmad",
+        "gurobipy",
+        "kvxopt",
+        "qtqp",
+        "sip-qp-python",
         "cmeel-qpoases",
         "walkqp-qpoases",
         "walkqp",
@@ -514,6 +518,7 @@ def environment(cfg: RunConfig, solver_set: SolverSet) -> dict[str, Any]:
         "numpy": np.__version__,
         "blas": "; ".join(blas) or "unknown",
         "solvers": versions,
+        "backends": _backend_rows(),
         "settings": list(cfg.settings),
         "repeat": cfg.repeat,
         "repeat_budget_s": cfg.repeat_budget_s,
@@ -524,6 +529,16 @@ def environment(cfg: RunConfig, solver_set: SolverSet) -> dict[str, Any]:
         "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", ""),
         "machine_note": "Shared 2-core machine: absolute times vary between runs; compare backends only as ratios within one run.",
     }
+
+
+def _backend_rows() -> list[dict[str, str]]:
+    """The backend table (version, variants, budgets, license) at run time."""
+    from walkqp.backend_info import backend_table
+
+    try:
+        return backend_table()
+    except Exception:  # noqa: BLE001 - the environment record must not fail a run
+        return []
 
 
 def pin_threads() -> Any:
