@@ -264,3 +264,17 @@ def test_report_backend_section_from_the_run_environment():
         assert cells[0] == r["backend"] and cells[1] == r["version"]
         assert cells[4] == r["iterations"] and cells[5] == r["time"] and cells[6] == r["license"]
     assert _backend_section({}) == []  # runs recorded before the table existed
+
+
+@pytest.mark.skipif(not _available("highs"), reason="highspy not installed")
+def test_highs_time_limit_is_per_solve_not_cumulative(nominal_windows):
+    # HiGHS' time_limit is checked against the Highs object's run clock, which
+    # adds up over runs: a persistent object must re-arm it before each run.
+    limit = 0.25
+    ad = B.make_adapter("highs", "hot", "high_accuracy", time_limit=limit)
+    ad.reset()
+    for _ in range(3):
+        for w in nominal_windows:
+            out = ad.solve(w.qp, None, None)  # the cold path: tens of QP iterations each
+            assert out.found, (w.qp.index, out.status, out.reason)
+    assert ad._h.getRunTime() > 2 * limit  # the runs did add up beyond the limit

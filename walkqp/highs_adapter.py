@@ -154,6 +154,19 @@ class HighsHotAdapter(BaseAdapter):
         h.passHessian(n, P.nnz, 1, P.indptr.astype(np.int32), P.indices.astype(np.int32), P.data)
         return h
 
+    def _arm_time_limit(self, h: Any) -> None:
+        """Set ``time_limit`` for the next ``run()`` only.
+
+        HiGHS compares ``time_limit`` with the run clock of the ``Highs``
+        object, which accumulates over every ``run()`` of a persistent object
+        (measured: after ~1 s of runs every later run stopped at once with
+        ``kTimeLimit``).  The option is therefore re-set before each run to
+        the clock's current reading plus the per-solve limit.
+        """
+        limit = self.solver_kwargs.get("time_limit")
+        if limit is not None and math.isfinite(float(limit)):
+            h.setOptionValue("time_limit", float(h.getRunTime()) + float(limit))
+
     def _start(
         self,
         qp: WindowQP,
@@ -249,6 +262,7 @@ class HighsHotAdapter(BaseAdapter):
         else:
             h.setSolution(solution)  # before setBasis: setSolution invalidates the basis
             h.setBasis(basis)
+        self._arm_time_limit(h)
         t0 = time.perf_counter_ns()
         h.run()
         t1 = time.perf_counter_ns()
@@ -261,6 +275,7 @@ class HighsHotAdapter(BaseAdapter):
             info["fallback"] = True
             info["hot_status"] = str(status)
             h.clearSolver()
+            self._arm_time_limit(h)
             t0 = time.perf_counter_ns()
             h.run()
             t1 = time.perf_counter_ns()
