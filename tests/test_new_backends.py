@@ -278,3 +278,10 @@ def test_highs_time_limit_is_per_solve_not_cumulative(nominal_windows):
             out = ad.solve(w.qp, None, None)  # the cold path: tens of QP iterations each
             assert out.found, (w.qp.index, out.status, out.reason)
     assert ad._h.getRunTime() > 2 * limit  # the runs did add up beyond the limit
+
+
+def test_gurobi_runs_on_one_thread_in_every_profile():
+    for profile in B.PROFILES:
+        assert B.solver_settings("gurobi", profile)["Threads"] == 1
+    assert B.solver_settings("gurobi", "default", None, {"Threads": 2})["Threads"] == 2
+    assert B.solver_settings("gurobi", "default", 0.02)["TimeLimit"] == 0.02

@@ -377,6 +377,11 @@ NATIVE_TIME_LIMIT: dict[str, str] = {
 }
 
 
+#: Settings of every profile that keep a backend on one thread, as the runner
+#: keeps BLAS and OpenMP (Gurobi otherwise starts one thread per core).
+SINGLE_THREAD: dict[str, dict[str, Any]] = {"gurobi": {"Threads": 1}}
+
+
 def _accuracy_settings(backend: str, eps: float) -> dict[str, Any]:
     """Backend parameter names for an absolute tolerance ``eps``.
 
@@ -477,6 +482,7 @@ def solver_settings(
     for the backends that have one (clarabel, daqp, highs, osqp, qpalm, sip:
     ``time_limit``; scs: ``time_limit_secs``; gurobi: ``TimeLimit``) when it
     is finite and positive.
+    Every profile adds :data:`SINGLE_THREAD` (gurobi: ``Threads = 1``).
     ``extra_settings`` override everything.
     """
     if settings_profile not in PROFILES:
@@ -485,6 +491,7 @@ def solver_settings(
         )
     eps = PROFILES[settings_profile]
     out: dict[str, Any] = {} if eps is None else _accuracy_settings(backend, eps)
+    out.update(SINGLE_THREAD.get(backend, {}))
     if (
         time_limit is not None
         and math.isfinite(time_limit)
