@@ -42,9 +42,21 @@ Timings mirror qpsolvers' split of the cold variant: ``solve_s`` is
 changes, ``update()`` and setting the basis (``info["update_s"]``).
 ``iterations`` is ``IterCount`` (simplex) + ``BarIterCount``.
 
-Evidence: :data:`MEASURED` (median solve_s hot / cold).  Hot helps because
-the shifted basis is optimal or a few dual simplex pivots away from it
-(0-8 per nominal window after the first), against a full barrier solve.
+Evidence, measured with::
+
+    walkqp-bench --scenario all --solvers hotcold --settings high_accuracy \
+        --repeat 3 --windows 100:200 --no-progress
+
+``solvers/hotcold.toml`` holds highs, piqp and gurobi, each
+``[cold, hot]`` (one run, variants side by side, windows 100-199 of every
+built-in scenario, ``Threads = 1``).  Ratio of the median ``solve_s`` hot /
+cold: nominal 0.050, perturbed 0.069, variable 0.051,
+variable-perturbed 0.037, fast 0.17.  Hot helps because the shifted basis is
+optimal or a few dual simplex pivots away (median 0 pivots per constant-
+sampling window, 11-21 for variable and fast), against a full barrier solve.
+It is also exact: hot passed the 1e-9 checks on every window, while the
+barrier (cold) stopped with duality gaps ~1e-6 and dual residuals ~1e-8 and
+passed on 0-2 % of the windows (``BarConvTol`` is a relative measure).
 """
 
 from __future__ import annotations
@@ -58,11 +70,8 @@ import numpy as np
 from walkqp.backends import BaseAdapter, SolveOutcome, _HessianCache, _ShiftCache
 from walkqp.qp import WindowQP
 
-__all__ = ["GurobiHotAdapter", "MEASURED", "gurobi_unavailable", "make_adapter"]
+__all__ = ["GurobiHotAdapter", "gurobi_unavailable", "make_adapter"]
 
-#: Median solve_s ratio hot / cold per built-in scenario (filled in from the
-#: measurement quoted in the report).
-MEASURED: dict[str, float] = {}
 
 _CHECKED: list[str | None] = []
 

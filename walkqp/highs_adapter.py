@@ -52,11 +52,23 @@ Timings mirror the qpsolvers split of the cold variant: ``solve_s`` is
 assembly, the model updates and ``setSolution``/``setBasis`` (``info``:
 ``update_s``, ``start`` = ``"shifted"``, ``"eq14"`` or ``"cold"``).
 
-Evidence (``walkqp-bench --settings high_accuracy --repeat 3``, hot and cold
-side by side, median ``solve_s`` hot / cold): see :data:`MEASURED`.  Hot helps
-because it removes the phase-1 LP and the 40-250 working-set changes that
-follow it: with the shifted working set QUASS needs 1-9 iterations per window
-(54 around support changes).
+Evidence, measured with::
+
+    walkqp-bench --scenario all --solvers hotcold --settings high_accuracy \
+        --repeat 3 --windows 100:200 --no-progress
+
+``solvers/hotcold.toml`` holds highs, piqp and gurobi, each
+``[cold, hot]`` (one run, the variants side by side, windows 100-199 of every
+built-in scenario).  Ratio of the median ``solve_s`` hot / cold:
+nominal 0.21, perturbed 0.19, variable 0.090,
+variable-perturbed 0.071, fast 0.18 (medians of the per-window ratios:
+0.21, 0.17, 0.10, 0.11, 0.20).  ``build_s`` also drops (nominal median 2.1 ms
+against 11.6 ms for qpsolvers' ``passModel`` of a new model), and hot solved
+every window within the 1e-9 checks (cold: 70-93 %; cold's phase-1 start
+leaves objective errors up to 1e-7).  Hot helps because it removes the
+phase-1 LP and the 40-250 working-set changes that follow it: from the
+shifted working set QUASS needs a median of 1 (constant sampling) to 8-11
+(variable, fast) iterations per window, more around support changes.
 """
 
 from __future__ import annotations
@@ -78,16 +90,12 @@ from walkqp.backends import (
 )
 from walkqp.qp import WindowQP
 
-__all__ = ["HighsHotAdapter", "FEAS_TOL", "MEASURED", "make_adapter"]
+__all__ = ["HighsHotAdapter", "FEAS_TOL", "make_adapter"]
 
 #: Largest constraint violation of the shifted previous solution accepted as
 #: a feasible start, and the slack under which a shifted working-set row
 #: counts as active at ``x0``.
 FEAS_TOL = 1e-10
-
-#: Median solve_s ratio hot / cold per built-in scenario (high_accuracy,
-#: repeat 3, one run; filled in from the measurement in the report).
-MEASURED: dict[str, float] = {}
 
 
 def _independent_rows(M: np.ndarray, tol: float = 1e-10) -> np.ndarray:

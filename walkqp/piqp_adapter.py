@@ -35,10 +35,22 @@ Repeatability: PIQP's ``solve`` starts from its own initial point whatever
 the previous call did, and ``update`` overwrites every window-dependent
 array, so repeats are independent.
 
-Evidence: :data:`MEASURED` (median solve_s hot / cold).  Hot changes little
-for PIQP: the work of a solve is ~10-20 dense KKT factorizations of a
-150-variable system, which setup reuse does not remove; what it saves
-(allocation, preconditioning) sits in ``build_s``.
+Evidence, measured with::
+
+    walkqp-bench --scenario all --solvers hotcold --settings high_accuracy \
+        --repeat 3 --windows 100:200 --no-progress
+
+``solvers/hotcold.toml`` holds highs, piqp and gurobi, each
+``[cold, hot]`` (one run, variants side by side, windows 100-199 of every
+built-in scenario).  Ratio of the median ``solve_s`` hot / cold:
+nominal 1.09, perturbed 1.27, variable 1.11,
+variable-perturbed 1.11, fast 1.21; the same iteration counts (median 11-12);
+``build_s`` equal (nominal 1.29 ms hot, 1.27 ms cold).  Hot does NOT help
+PIQP: a solve is 11-12 dense KKT factorizations of the 150-variable system
+from PIQP's own initial point, which setup reuse does not shorten; the
+padding rows (~5 % more rows in ``G``) make each iteration slightly dearer,
+and ``update`` redoes the preconditioning that ``setup`` would (without
+``preconditioner_reuse``).  The variant is kept as the measured evidence.
 """
 
 from __future__ import annotations
@@ -52,16 +64,12 @@ import numpy as np
 from walkqp.backends import BaseAdapter, SolveOutcome, _capacity, _HessianCache, classify_status
 from walkqp.qp import WindowQP
 
-__all__ = ["PiqpHotAdapter", "MEASURED", "PAD_BOUND", "make_adapter"]
+__all__ = ["PiqpHotAdapter", "PAD_BOUND", "make_adapter"]
 
 #: Upper bound of the zero padding rows (``0 <= PAD_BOUND``: never active).
 #: Not ``inf``: PIQP prints a warning on every setup/update with infinite
 #: rows (it then zeroes them itself).
 PAD_BOUND = 1.0
-
-#: Median solve_s ratio hot / cold per built-in scenario (filled in from the
-#: measurement quoted in the report).
-MEASURED: dict[str, float] = {}
 
 
 class PiqpHotAdapter(BaseAdapter):
