@@ -73,7 +73,8 @@ def test_hot_chain_matches_reference(backend, scenario, request):
 
 @pytest.mark.skipif(not _available("highs"), reason="highspy not installed")
 def test_highs_hot_starts_from_previous_window(nominal_windows):
-    ad = B.make_adapter("highs", "hot", "high_accuracy")
+    opts = {"no_previous": "phase1"}  # windows without previous: HiGHS' own phase 1
+    ad = B.make_adapter("highs", "hot", "high_accuracy", extra_settings=opts)
     hot = [r[-1] for r in chain(ad, nominal_windows, repeats=1)]
     cold = [r[-1] for r in chain(ad, nominal_windows, repeats=1, hot=False)]
     assert [o.info["start"] for o in cold] == ["cold"] * N_WINDOWS
@@ -271,11 +272,12 @@ def test_highs_time_limit_is_per_solve_not_cumulative(nominal_windows):
     # HiGHS' time_limit is checked against the Highs object's run clock, which
     # adds up over runs: a persistent object must re-arm it before each run.
     limit = 0.25
-    ad = B.make_adapter("highs", "hot", "high_accuracy", time_limit=limit)
+    opts = {"no_previous": "phase1"}
+    ad = B.make_adapter("highs", "hot", "high_accuracy", time_limit=limit, extra_settings=opts)
     ad.reset()
     for _ in range(3):
         for w in nominal_windows:
-            out = ad.solve(w.qp, None, None)  # the cold path: tens of QP iterations each
+            out = ad.solve(w.qp, None, None)  # phase 1 + tens of QP iterations each
             assert out.found, (w.qp.index, out.status, out.reason)
     assert ad._h.getRunTime() > 2 * limit  # the runs did add up beyond the limit
 
@@ -285,3 +287,17 @@ def test_gurobi_runs_on_one_thread_in_every_profile():
         assert B.solver_settings("gurobi", profile)["Threads"] == 1
     assert B.solver_settings("gurobi", "default", None, {"Threads": 2})["Threads"] == 2
     assert B.solver_settings("gurobi", "default", 0.02)["TimeLimit"] == 0.02
+
+
+@pytest.mark.skipif(not _available("highs"), reason="highspy not installed")
+def test_highs_without_previous_starts_from_the_eq14_point(nominal_windows):
+    ad = B.make_adapter("highs", "hot", "high_accuracy")
+    eq14 = [r[-1] for r in chain(ad, nominal_windows, repeats=1, hot=False)]
+    ph1 = B.make_adapter("highs", "hot", "high_accuracy", extra_settings={"no_previous": "phase1"})
+    phase1 = [r[-1] for r in chain(ph1, nominal_windows, repeats=1, hot=False)]
+    assert [o.info["start"] for o in eq14] == ["eq14_empty"] * N_WINDOWS
+    for w, a, b in zip(nominal_windows, eq14, phase1, strict=True):
+        assert a.found and np.max(np.abs(a.x - w.x)) < 1e-6, w.qp.index
+        assert set(a.working_set.tolist()) == set(np.asarray(w.active).tolist())
+        # one iteration per row it adds: at most a few more than the active set
+        assert a.iterations < b.iterations, (w.qp.index, a.iterations, b.iterations)

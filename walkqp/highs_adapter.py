@@ -38,10 +38,17 @@ skips phase 1 and starts from ``(x0, working set)`` -- the paper's hot start
 (III-C, III-D) handed to HiGHS.  QUASS requires the start to be primal
 feasible; the adapter guarantees that before handing it over.  Without a
 usable previous outcome (first window, failed previous, other ``n``) the
-window runs from HiGHS' own phase 1 (``clearSolver`` first, so that a repeat
-never starts from the previous repeat's answer), and if a hot-started run
-does not end optimal, the window is solved again cold (``info["fallback"]``,
-both runs in ``solve_s`` and ``iterations``).
+window starts from the eq. (14) point with every ZMP sample at its polygon's
+centroid and an empty working set (``info["start"] = "eq14_empty"``): still
+no phase 1, a few iterations per active row.  This matters under a time
+limit: a window that fails (times out) leaves the next one without a
+previous outcome, and a phase-1 start (slower than the 20 ms limit of ``make
+bench`` on a loaded machine) would then fail it too, and every window after
+it.  With the adapter option ``no_previous = "phase1"`` such windows run from
+HiGHS' own phase 1 instead (``clearSolver`` first, so that a repeat never
+starts from the previous repeat's answer; ``info["start"] = "cold"``).  If a
+hot-started run does not end optimal, the window is solved again from phase 1
+(``info["fallback"]``, both runs in ``solve_s`` and ``iterations``).
 
 Repeatability: every call rebuilds the rows and sets solution and basis from
 ``previous`` (or clears them), so the repeats of a window start from the same
@@ -128,9 +135,15 @@ def _complement_columns(MW: np.ndarray) -> np.ndarray:
 class HighsHotAdapter(BaseAdapter):
     """Persistent ``highspy.Highs``: rows replaced per window, QUASS hot start."""
 
+    adapter_keys = ("no_previous",)
+
     def __init__(self, variant: str = "hot", settings: dict[str, Any] | None = None) -> None:
         super().__init__("highs", variant, settings)
         import highspy
+
+        self._no_previous = str(self.adapter_options.get("no_previous", "eq14"))
+        if self._no_previous not in ("eq14", "phase1"):
+            raise ValueError(f"no_previous must be 'eq14' or 'phase1', got {self._no_previous!r}")
 
         self._hs = highspy
         self._cache = _ShiftCache()
@@ -182,10 +195,19 @@ class HighsHotAdapter(BaseAdapter):
         previous: SolveOutcome | None,
         previous_qp: WindowQP | None,
     ) -> tuple[np.ndarray, np.ndarray, str] | None:
-        """Feasible x0 and its active rows of ``M = [G; A]``, or None (cold)."""
-        if previous is None or not previous.found or previous_qp is None:
-            return None
+        """Feasible x0 and its active rows of ``M = [G; A]``, or None (phase 1)."""
         m, meq = qp.n_ineq, qp.n_eq
+        if previous is None or not previous.found or previous_qp is None:
+            if self._no_previous != "eq14" or qp.geometry is None or qp.precomputed is None:
+                return None
+            from walkqp.hotstart import feasible_point
+
+            x0, _kept = feasible_point(qp, np.zeros(0, dtype=int), qp.geometry)
+            if m and float(np.max(qp.G @ x0 - qp.h)) > FEAS_TOL:
+                return None
+            rows = np.arange(m, m + meq)
+            rows = rows[_independent_rows(M[rows])] if rows.size else rows
+            return x0, rows, "eq14_empty"
         shifted = _warm_working_set(qp, previous, previous_qp, self._cache)
         xs = shift_primal(qp, previous, previous_qp)
         x0, kind = None, ""
