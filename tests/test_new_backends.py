@@ -116,11 +116,11 @@ def test_piqp_hot_keeps_its_setup(nominal_windows):
 
 @pytest.mark.skipif(not _available("gurobi"), reason="gurobipy missing or license refused")
 def test_gurobi_hot_starts_from_previous_basis(nominal_windows):
-    ad = B.make_adapter("gurobi", "hot", "high_accuracy")
+    ad = B.make_adapter("gurobi", "hot", "high_accuracy", extra_settings={"no_previous": "crash"})
     hot = [r[-1] for r in chain(ad, nominal_windows, repeats=1)]
     cold = [r[-1] for r in chain(ad, nominal_windows, repeats=1, hot=False)]
-    assert [o.info["basis_start"] for o in hot] == [False] + [True] * (N_WINDOWS - 1)
-    assert not any(o.info["basis_start"] for o in cold)
+    assert [o.info["basis_start"] for o in hot] == ["crash"] + ["shifted"] * (N_WINDOWS - 1)
+    assert [o.info["basis_start"] for o in cold] == ["crash"] * N_WINDOWS
     fewer = sum(h.iterations < c.iterations for h, c in zip(hot[1:], cold[1:], strict=True))
     assert fewer >= 0.9 * (N_WINDOWS - 1)
     assert sum(o.iterations for o in hot[1:]) < 0.1 * sum(o.iterations for o in cold[1:])
@@ -300,4 +300,20 @@ def test_highs_without_previous_starts_from_the_eq14_point(nominal_windows):
         assert a.found and np.max(np.abs(a.x - w.x)) < 1e-6, w.qp.index
         assert set(a.working_set.tolist()) == set(np.asarray(w.active).tolist())
         # one iteration per row it adds: at most a few more than the active set
+        assert a.iterations < b.iterations, (w.qp.index, a.iterations, b.iterations)
+
+
+@pytest.mark.skipif(not _available("gurobi"), reason="gurobipy missing or license refused")
+@pytest.mark.parametrize("scenario", ["nominal_windows", "fast_windows"])
+def test_gurobi_without_previous_starts_unconstrained(scenario, request):
+    windows = request.getfixturevalue(scenario)[:12]
+    ad = B.make_adapter("gurobi", "hot", "high_accuracy")
+    free = [r[-1] for r in chain(ad, windows, repeats=1, hot=False)]
+    crash = B.make_adapter(
+        "gurobi", "hot", "high_accuracy", extra_settings={"no_previous": "crash"}
+    )
+    ref = [r[-1] for r in chain(crash, windows, repeats=1, hot=False)]
+    assert [o.info["basis_start"] for o in free] == ["unconstrained"] * len(windows)
+    for w, a, b in zip(windows, free, ref, strict=True):
+        assert a.found and np.max(np.abs(a.x - w.x)) < 1e-6, w.qp.index
         assert a.iterations < b.iterations, (w.qp.index, a.iterations, b.iterations)

@@ -30,8 +30,14 @@ implicitly) and a start basis is set:
 and the QP is solved by Gurobi's QP simplex, ``Method = 1`` (dual simplex;
 override with the ``Method`` extra setting), which starts from that basis.
 ``PStart``/``DStart`` are not used: Gurobi ignores them for QP models.
-Without a usable previous outcome the model is solved from Gurobi's own
-crash basis (``reset`` only).
+Without a usable previous outcome (first window, failed previous) the basis
+is "every variable and every row basic" (``info["basis_start"] =
+"unconstrained"``): the unconstrained minimum, dual feasible, from which the
+dual simplex adds the violated rows one by one as Goldfarb-Idnani does (5-14
+pivots on nominal windows against ~575 from Gurobi's crash basis, measured).
+That keeps one timed-out window from making every later window time out.
+With the adapter option ``no_previous = "crash"`` such windows start from
+Gurobi's own crash basis (``reset`` only; ``basis_start = "crash"``).
 
 Repeatability: every call replaces the constraints, resets the model and sets
 the basis from the committed data (``commit`` keeps the basis of the
@@ -113,9 +119,17 @@ _GRB_STATUS = {
 class GurobiHotAdapter(BaseAdapter):
     """Persistent ``gurobipy.Model``: constraints replaced, basis shifted, QP simplex."""
 
+    adapter_keys = ("no_previous",)
+
     def __init__(self, variant: str = "hot", settings: dict[str, Any] | None = None) -> None:
         super().__init__("gurobi", variant, settings)
         import gurobipy as gp
+
+        self._no_previous = str(self.adapter_options.get("no_previous", "unconstrained"))
+        if self._no_previous not in ("unconstrained", "crash"):
+            raise ValueError(
+                f"no_previous must be 'unconstrained' or 'crash', got {self._no_previous!r}"
+            )
 
         self._gp = gp
         self._env: Any = None
@@ -186,7 +200,10 @@ class GurobiHotAdapter(BaseAdapter):
         n, meq = qp.n_vars, qp.n_eq
         setup = self._model is None or not self._hess.matches(qp) or n != self._n
         start = self._start_basis(qp, previous, previous_qp)
-        info: dict[str, Any] = {"setup": setup, "basis_start": start is not None}
+        kind = "shifted" if start is not None else self._no_previous
+        if start is None and self._no_previous == "unconstrained":
+            start = (np.zeros(n, dtype=int), np.zeros(qp.n_ineq, dtype=int))
+        info: dict[str, Any] = {"setup": setup, "basis_start": kind}
         t_upd = time.perf_counter_ns()
         if setup:
             self._new_model(qp)
