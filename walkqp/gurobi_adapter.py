@@ -56,8 +56,9 @@ Evidence, measured with::
 ``solvers/hotcold.toml`` holds highs, piqp and gurobi, each
 ``[cold, hot]`` (one run, variants side by side, windows 100-199 of every
 built-in scenario, ``Threads = 1``).  Ratio of the median ``solve_s`` hot /
-cold: nominal 0.050, perturbed 0.069, variable 0.051,
-variable-perturbed 0.037, fast 0.17.  Hot helps because the shifted basis is
+cold: nominal 0.078, perturbed 0.061, variable 0.054,
+variable-perturbed 0.045, fast 0.13 (medians of the per-window ratios:
+0.072, 0.046, 0.051, 0.048, 0.14).  Hot helps because the shifted basis is
 optimal or a few dual simplex pivots away (median 0 pivots per constant-
 sampling window, 11-21 for variable and fast), against a full barrier solve.
 It is also exact: hot passed the 1e-9 checks on every window, while the

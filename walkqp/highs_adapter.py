@@ -67,10 +67,10 @@ Evidence, measured with::
 ``solvers/hotcold.toml`` holds highs, piqp and gurobi, each
 ``[cold, hot]`` (one run, the variants side by side, windows 100-199 of every
 built-in scenario).  Ratio of the median ``solve_s`` hot / cold:
-nominal 0.21, perturbed 0.19, variable 0.090,
-variable-perturbed 0.071, fast 0.18 (medians of the per-window ratios:
-0.21, 0.17, 0.10, 0.11, 0.20).  ``build_s`` also drops (nominal median 2.1 ms
-against 11.6 ms for qpsolvers' ``passModel`` of a new model), and hot solved
+nominal 0.17, perturbed 0.12, variable 0.068,
+variable-perturbed 0.075, fast 0.16 (medians of the per-window ratios:
+0.19, 0.16, 0.073, 0.076, 0.18).  ``build_s`` also drops (nominal median 2.1 ms
+against 7.7 ms for qpsolvers' ``passModel`` of a new model), and hot solved
 every window within the 1e-9 checks (cold: 70-93 %; cold's phase-1 start
 leaves objective errors up to 1e-7).  Hot helps because it removes the
 phase-1 LP and the 40-250 working-set changes that follow it: from the

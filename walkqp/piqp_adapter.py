@@ -43,9 +43,11 @@ Evidence, measured with::
 ``solvers/hotcold.toml`` holds highs, piqp and gurobi, each
 ``[cold, hot]`` (one run, variants side by side, windows 100-199 of every
 built-in scenario).  Ratio of the median ``solve_s`` hot / cold:
-nominal 1.09, perturbed 1.27, variable 1.11,
-variable-perturbed 1.11, fast 1.21; the same iteration counts (median 11-12);
-``build_s`` equal (nominal 1.29 ms hot, 1.27 ms cold).  Hot does NOT help
+nominal 0.97, perturbed 1.07, variable 1.10,
+variable-perturbed 1.14, fast 1.01 (medians of the per-window ratios: 1.03,
+1.05, 1.11, 1.12, 1.04; an earlier run of the same set gave 1.09-1.27); the
+same iteration counts (median 11-12); ``build_s`` about equal (nominal
+1.31 ms hot, 1.57 ms cold).  Hot does NOT help
 PIQP: a solve is 11-12 dense KKT factorizations of the 150-variable system
 from PIQP's own initial point, which setup reuse does not shorten; the
 padding rows (~5 % more rows in ``G``) make each iteration slightly dearer,
