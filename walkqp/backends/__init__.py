@@ -17,7 +17,8 @@ module            what it holds
 ``padding``       fixed-size row spaces for persistent solver objects
 ``qpsolvers``     the generic cold/warm adapter over :mod:`qpsolvers`
 ``quadprog`` ...  one native hot adapter per solver (quadprog, qpmad, osqp,
-                  proxqp, daqp, qpoases)
+                  proxqp, daqp, qpoases, highs, piqp, gurobi)
+``info``          per backend: license, what hot reuses, the budgets it honours
 ``walkqp``        the home-grown primal active-set solver with the paper's hot start
 ``registry``      (backend, variant) -> factory; :func:`make_adapter`
 ``isolation``     every adapter but the home-grown one in a worker process

@@ -40,6 +40,10 @@ QPSOLVERS_BACKENDS: tuple[str, ...] = (
     "quadprog",
     "pyqpmad",
     "scs",
+    "gurobi",
+    "kvxopt",
+    "qtqp",
+    "sip",
 )
 
 
@@ -74,6 +78,10 @@ WARM_START_EVIDENCE: dict[str, tuple[bool, str]] = {
     "highs": (False, "warns 'warm-start values are not available for this solver'"),
     "piqp": (False, "warns 'warm-start values are ignored by PIQP'"),
     "quadprog": (False, "warns 'warm-start values are ignored by quadprog'"),
+    "gurobi": (False, "warns 'warm-start values are ignored by this wrapper'"),
+    "kvxopt": (True, "initvals={'x': ...} -> coneqp copies x (the cvxopt wrapper's code)"),
+    "qtqp": (False, "initvals never reach QTQP.solve (warns 'ignored' when verbose)"),
+    "sip": (True, "initial_primal = initvals -> sip.Solver.solve(initial_primal)"),
 }
 
 
@@ -87,8 +95,10 @@ def _qpsolvers_iterations(backend: str, extras: dict) -> tuple[int | None, int |
             iact = np.asarray(extras.get("iact", []))
             drops = int(it[1])
             return int(it[0]), int(np.count_nonzero(iact > 0)) + 2 * drops
-        if backend == "cvxopt":
+        if backend in ("cvxopt", "kvxopt"):
             return int(extras["iterations"]), None
+        if backend == "sip":
+            return int(extras["sip_output"].num_iterations), None
         if backend in ("ecos", "scs"):
             return int(extras["iter"]), None
         if backend == "pyqpmad":
@@ -103,8 +113,10 @@ def _raw_status(backend: str, extras: dict) -> str:
     try:
         if backend in ("osqp", "proxqp", "piqp", "qpalm"):
             return str(extras["info"].status)
-        if backend in ("clarabel", "cvxopt", "scs"):
+        if backend in ("clarabel", "cvxopt", "kvxopt", "scs", "qtqp", "gurobi"):
             return str(extras["status"])
+        if backend == "sip":
+            return str(extras["sip_output"].exit_status)
         if backend == "ecos":
             return f"{extras.get('exitFlag')}: {extras.get('infostring', '')}"
     except (KeyError, TypeError, AttributeError):

@@ -90,6 +90,10 @@ _MODULE_OF = {
     "quadprog": "quadprog",
     "pyqpmad": "pyqpmad",
     "scs": "scs",
+    "gurobi": "gurobipy",
+    "kvxopt": "kvxopt",
+    "qtqp": "qtqp",
+    "sip": "sip_qp_python",
 }
 
 
@@ -137,6 +141,23 @@ def _qpsolvers_factory(backend: str) -> Factory:
     return factory
 
 
+def _gurobi_license() -> str | None:
+    from walkqp.backends.gurobi import gurobi_unavailable  # lazy: starts a Gurobi Env
+
+    return gurobi_unavailable()
+
+
+def _both(*checks: Callable[[], str | None]) -> Callable[[], str | None]:
+    def check() -> str | None:
+        for c in checks:
+            reason = c()
+            if reason is not None:
+                return reason
+        return None
+
+    return check
+
+
 def _homegrown_factory(variant: str, settings: dict) -> Adapter:
     return homegrown_adapter(variant, settings)
 
@@ -158,6 +179,13 @@ def _register_builtins() -> None:
         register(b, "hot", fac, _requires_module(_MODULE_OF[b]))
     for v in ("cold", "guess", "oracle", "floor"):
         register("walkqp", v, _homegrown_factory, _requires_module("walkqp.backends.walkqp"))
+    # native hot adapters in their own modules
+    register("highs", "hot", "walkqp.backends.highs:make_adapter", _requires_module("highspy"))
+    register("piqp", "hot", "walkqp.backends.piqp:make_adapter", _requires_module("piqp"))
+    # Gurobi: skipped with a note when gurobipy is missing or its license is refused
+    grb = _both(_requires_qpsolvers("gurobi"), _gurobi_license)
+    register("gurobi", "cold", _qpsolvers_factory("gurobi"), grb)
+    register("gurobi", "hot", "walkqp.backends.gurobi:make_adapter", grb)
     # qpOASES through the project's own binding (native/qpoases_shim), not qpsolvers
     for v in ("cold", "hot"):
         register(

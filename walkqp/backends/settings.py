@@ -27,12 +27,19 @@ PROFILES: dict[str, float | None] = {
 NATIVE_TIME_LIMIT: dict[str, str] = {
     "clarabel": "time_limit",
     "daqp": "time_limit",
+    "gurobi": "TimeLimit",
+    "sip": "time_limit",
     "highs": "time_limit",
     "osqp": "time_limit",
     "qpalm": "time_limit",
     "scs": "time_limit_secs",
     "qpoases": "time_limit",
 }
+
+
+#: Settings of every profile that keep a backend on one thread, as the runner
+#: keeps BLAS and OpenMP (Gurobi otherwise starts one thread per core).
+SINGLE_THREAD: dict[str, dict[str, Any]] = {"gurobi": {"Threads": 1}}
 
 
 def _accuracy_settings(backend: str, eps: float) -> dict[str, Any]:
@@ -74,6 +81,15 @@ def _accuracy_settings(backend: str, eps: float) -> dict[str, Any]:
         },
         "qpalm": {"eps_abs": eps, "eps_rel": 0.0},
         "scs": {"eps_abs": eps, "eps_rel": 0.0},
+        # Gurobi: its minimum FeasibilityTol / OptimalityTol is 1e-9
+        "gurobi": {
+            "FeasibilityTol": max(eps, 1e-9),
+            "OptimalityTol": max(eps, 1e-9),
+            "BarConvTol": eps,
+        },
+        "kvxopt": {"feastol": eps, "abstol": eps, "reltol": eps},
+        "qtqp": {"tol_feas": eps, "tol_gap_abs": eps, "tol_gap_rel": 0.0},
+        "sip": {"eps_abs": eps, "eps_rel": 0.0},
         # Active-set solvers without a tolerance that matters here:
         "quadprog": {},
         "pyqpmad": {},
@@ -114,13 +130,19 @@ def solver_settings(
     proxqp     same names as piqp
     qpalm      eps_abs = eps; eps_rel = 0
     scs        eps_abs = eps; eps_rel = 0
+    gurobi     FeasibilityTol, OptimalityTol = max(eps, 1e-9); BarConvTol = eps
+    kvxopt     feastol, abstol, reltol = eps (as cvxopt)
+    qtqp       tol_feas, tol_gap_abs = eps; tol_gap_rel = 0
+    sip        eps_abs = eps; eps_rel = 0
     quadprog   (none)
     pyqpmad    (none)
     =========  ===============================================================
 
     ``time_limit`` (seconds) is added under :data:`NATIVE_TIME_LIMIT`'s name
-    for the backends that have one (clarabel, daqp, highs, osqp, qpalm:
-    ``time_limit``; scs: ``time_limit_secs``) when it is finite and positive.
+    for the backends that have one (clarabel, daqp, highs, osqp, qpalm, sip:
+    ``time_limit``; scs: ``time_limit_secs``; gurobi: ``TimeLimit``) when it
+    is finite and positive.
+    Every profile adds :data:`SINGLE_THREAD` (gurobi: ``Threads = 1``).
     ``extra_settings`` override everything.
     """
     if settings_profile not in PROFILES:
@@ -129,6 +151,7 @@ def solver_settings(
         )
     eps = PROFILES[settings_profile]
     out: dict[str, Any] = {} if eps is None else _accuracy_settings(backend, eps)
+    out.update(SINGLE_THREAD.get(backend, {}))
     if (
         time_limit is not None
         and math.isfinite(time_limit)
