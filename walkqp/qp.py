@@ -117,6 +117,11 @@ class WindowQP:
         vertices per phase) used by the hot start; shared, read-only.
     name : str
         ``"<scenario>_w<index>"``.
+    structure : Any
+        The :class:`walkqp.structure.WindowStructure` of the rows (sample,
+        unit normal and offset of each row, Pzu, Z0 = Pzs x_hat) when the
+        window builder made it, else ``None``: ``G U`` and ``h`` from two
+        triangular products instead of the dense G.
     """
 
     P: np.ndarray
@@ -133,6 +138,7 @@ class WindowQP:
     precomputed: Any = field(default=None, repr=False, compare=False)
     geometry: Any = field(default=None, repr=False, compare=False)
     name: str = ""
+    structure: Any = field(default=None, repr=False, compare=False)
 
     @property
     def n_vars(self) -> int:
@@ -140,7 +146,7 @@ class WindowQP:
 
     @property
     def n_ineq(self) -> int:
-        return int(self.G.shape[0])
+        return int(self.h.shape[0])
 
     @property
     def n_eq(self) -> int:

@@ -16,7 +16,9 @@ with S_ref the centre of the support polygon of each sample.  Constraints
 Rows are stacked sample by sample in time order.
 
 Everything that depends only on {T_k} is a :class:`SamplingData`, computed
-once per sampling id.
+once per sampling id; every dense row ``[a_x Pzu_k, a_y Pzu_k]`` of a sampling
+id (per distinct gait normal a and sample k) is a
+:class:`walkqp.structure.RowTable`, so a window's G is one gather.
 """
 
 from __future__ import annotations
@@ -29,8 +31,9 @@ import scipy.linalg
 from walkqp.gait import Timeline, geometry_table
 from walkqp.model import Prediction, predictions
 from walkqp.qp import WindowLayout, WindowQP
-from walkqp.sampling import SamplingScheme
+from walkqp.sampling import SamplingError, SamplingScheme
 from walkqp.scenario import Scenario
+from walkqp.structure import EdgeTable, RowPattern, RowTable, WindowStructure, dense_rows
 
 
 @dataclass(frozen=True)
@@ -98,26 +101,46 @@ def precompute(sampling_id: int, intervals: tuple[float, ...], sc: Scenario) -> 
 class WindowBuilder:
     """Builds the window QPs of one scenario, caching per sampling sequence.
 
+    Off-line (per sampling id, on first use or in :meth:`precompute_all`): the
+    :class:`SamplingData` and a :class:`walkqp.structure.RowTable` of every
+    dense constraint row ``[a_x Pzu_k, a_y Pzu_k]`` (each distinct gait normal
+    a, each sample k).  On-line, :meth:`build` is vector operations only: the
+    rows of the window are gathered from the table, ``h`` and ``q`` are small
+    products with the state.
+
     Parameters
     ----------
     scenario : Scenario
     timeline : Timeline
     scheme : SamplingScheme
+    row_table_limit : int
+        Largest row table kept per sampling id, in bytes (``S N 2N`` doubles,
+        S distinct normals); above it G is built by the broadcast product.
+    max_patterns : int
+        Row patterns kept (:meth:`pattern`); the oldest is dropped beyond.
     """
 
-    def __init__(self, scenario: Scenario, timeline: Timeline, scheme: SamplingScheme) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        timeline: Timeline,
+        scheme: SamplingScheme,
+        *,
+        row_table_limit: int = 32 * 2**20,
+        max_patterns: int = 4096,
+    ) -> None:
         self.scenario = scenario
         self.timeline = timeline
         self.scheme = scheme
+        self.row_table_limit = int(row_table_limit)
         self._data: dict[int, SamplingData] = {}
-        ph = timeline.phases
+        self._tables: dict[int, RowTable | None] = {}
+        self._sid_at: dict[float, int] = {}
+        self._cum: dict[int, np.ndarray] = {}
+        self._patterns: dict[tuple, RowPattern] = {}
+        self.max_patterns = int(max_patterns)
         # all polygons' rows in one flat table: phase p owns rows start[p]:start[p]+count[p]
-        self._count = np.array([p.polygon.n_edges for p in ph], dtype=int)
-        self._start = np.concatenate(([0], np.cumsum(self._count)[:-1])).astype(int)
-        self._normals = np.vstack([p.polygon.normals for p in ph])
-        self._offsets = np.concatenate([p.polygon.offsets for p in ph])
-        self._centres = np.array([p.polygon.centre for p in ph])
-        self._kinds = [p.kind for p in ph]
+        self.edges = EdgeTable.from_timeline(timeline)
         self.geometry = geometry_table(timeline)
 
     def data(self, sampling_id: int) -> SamplingData:
@@ -127,7 +150,70 @@ class WindowBuilder:
             d = self._data[sampling_id] = precompute(
                 sampling_id, self.scheme.intervals_of(sampling_id), self.scenario
             )
+            self._cum[sampling_id] = np.cumsum(d.intervals)  # t_k - t_0
         return d
+
+    def row_table(self, sampling_id: int) -> RowTable | None:
+        """The dense-row table of a sampling id (None when over ``row_table_limit``)."""
+        if sampling_id in self._tables:
+            return self._tables[sampling_id]
+        N = self.data(sampling_id).N
+        S = self.edges.unique_normals.shape[0]
+        table = None
+        if S * N * 2 * N * 8 <= self.row_table_limit:
+            table = RowTable.build(self.data(sampling_id).pred.Pzu, self.edges)
+        self._tables[sampling_id] = table
+        return table
+
+    def sequence(self, t0: float) -> int:
+        """Sampling id of the window whose grid starts at ``t0`` (memoized per ``t0``)."""
+        sid = self._sid_at.get(t0)
+        if sid is None:
+            sid = self._sid_at[t0] = self.scheme.sequence(t0)[0]
+        return sid
+
+    def window_times(self) -> list[tuple[float, float | None]]:
+        """``(t0, t_now)`` of every window of the scenario's rollout, in order.
+
+        Window w (settling included) is at ``t = w dt``; with ``substeps``
+        windows per regular interval (``fast``) its grid starts at
+        ``t0 = t - j dt``, ``j = w mod substeps``, and ``t_now = t``; otherwise
+        ``t0 = t`` and ``t_now = None``, as :func:`walkqp.closedloop.rollout`
+        calls :meth:`build`.
+        """
+        sc = self.scenario
+        dt = sc.sampling.control_dt
+        sub = self.scheme.substeps
+        out: list[tuple[float, float | None]] = []
+        for w in range(sc.settle_windows + sc.run.windows):
+            t = w * dt
+            out.append((t - (w % sub) * dt, t) if sub > 1 else (t, None))
+        return out
+
+    def precompute_all(self, windows: list[tuple[float, float | None]] | None = None) -> int:
+        """Compute, before any timed window, everything the windows will need.
+
+        For each ``(t0, t_now)`` (default: :meth:`window_times`, the whole
+        rollout) the sampling sequence is found and memoized, its
+        :class:`SamplingData` and row table are built, and the window's row
+        pattern is cached, in the order the rollout meets them (so the
+        sampling ids are the same as without it).  None of this depends on
+        the state.  A window that cannot be sampled is skipped (the rollout
+        itself reports it).  Returns the number of sampling ids known.
+        """
+        for t0, t_now in self.window_times() if windows is None else windows:
+            try:
+                sid = self.sequence(t0)
+            except SamplingError:
+                continue
+            self.data(sid)
+            self.row_table(sid)
+            times = t0 + self._cum[sid]
+            first = 0
+            if t_now is not None and t_now > t0:
+                first = int(np.searchsorted(times, t_now + 1e-9, side="left"))
+            self.pattern(sid, self.timeline.phase_index(times), first)
+        return len(self._data)
 
     @property
     def n_precomputed(self) -> int:
@@ -145,6 +231,13 @@ class WindowBuilder:
     ) -> WindowQP:
         """The QP of the window whose grid starts at ``t0`` from ``state`` (3, 2).
 
+        Rows (5, 9, 10) sample by sample in time order: for row r of sample k
+        with normal a_r, offset b_r, ``G_r = [a_x Pzu_k, a_y Pzu_k]`` (gathered
+        from the row table) and ``h_r = b_r - a_r . Z0_k`` with
+        ``Z0 = Pzs [x_hat, y_hat]``; gradient (12) ``q = Qs x_hat + Qr S_ref``
+        per axis.  The returned QP carries ``structure``
+        (:class:`walkqp.structure.WindowStructure`).
+
         Parameters
         ----------
         t0 : start of the sampling grid (for ``fast``, the last regular instant).
@@ -155,36 +248,35 @@ class WindowBuilder:
         fixed : (j, 2) jerks already applied since t0 (``fast``, eq. 16c): one
             equality row per axis and sub-interval.
         """
-        sid, intervals = self.scheme.sequence(t0)
+        sid = self.sequence(t0)
         d = self.data(sid)
+        table = self._tables[sid] if sid in self._tables else self.row_table(sid)
         pred = d.pred
         N = d.N
-        T = d.intervals
-        times = t0 + np.cumsum(T)
+        e = self.edges
+        state = np.array(state, float)
+        times = t0 + self._cum[sid]
         phase = self.timeline.phase_index(times)
         first = 0
         if t_now is not None and t_now > t0:
             first = int(np.searchsorted(times, t_now + 1e-9, side="left"))
-        # constraint rows, sample by sample
-        pids = phase[first:]
-        rows_per = self._count[pids]
-        row_sample = np.repeat(np.arange(first, N), rows_per)
-        row_start = np.cumsum(rows_per) - rows_per  # first row of each sample
-        row_edge = np.arange(row_sample.shape[0]) - np.repeat(row_start, rows_per)
-        flat = np.repeat(self._start[pids], rows_per) + row_edge
-        normals = self._normals[flat]
-        offsets = self._offsets[flat]
-        # row r = [a_x Pzu_k, a_y Pzu_k]: one broadcast product laid out as (m, 2, N)
-        G = (normals[:, :, None] * pred.Pzu[row_sample][:, None, :]).reshape(
-            row_sample.shape[0], 2 * N
-        )
-        zs = pred.Pzs[row_sample] @ state  # (m, 2): free ZMP response per axis
-        h = offsets - np.einsum("ij,ij->i", normals, zs)
-        # gradient
-        sref = self._centres[phase]  # (N, 2)
-        qx = d.Qs @ state[:, 0] + d.Qr @ sref[:, 0]
-        qy = d.Qs @ state[:, 1] + d.Qr @ sref[:, 1]
-        q = np.concatenate([qx, qy])
+        pat = self.pattern(sid, phase, first)
+        # rows of this window: the pattern's, shifted to its first phase p0
+        p0 = int(phase[0])
+        row_sample = pat.row_sample
+        flat = pat.rel_flat + e.start[p0]
+        normals = e.normals.take(flat, axis=0)
+        offsets = e.offsets.take(flat)
+        # G: one gather of precomputed rows [a_x Pzu_k, a_y Pzu_k]
+        if table is not None:
+            G = table.gather_edges(flat, row_sample)
+        else:
+            G = dense_rows(normals, pred.Pzu, row_sample)
+        Z0 = pred.Pzs @ state  # (N, 2): the ZMP with zero jerk, per axis
+        nx, ny = normals[:, 0], normals[:, 1]
+        h = offsets - (nx * Z0[:, 0].take(row_sample) + ny * Z0[:, 1].take(row_sample))
+        # gradient (12), both axes at once
+        q = (d.Qs @ state + d.Qr @ e.centres[phase]).T.reshape(-1)
         A = b = None
         n_fixed = 0
         if fixed is not None and len(fixed):
@@ -194,15 +286,17 @@ class WindowBuilder:
             A[n_fixed + np.arange(n_fixed), N + np.arange(n_fixed)] = 1.0
             b = np.concatenate([fixed[:, 0], fixed[:, 1]]).astype(float)
         layout = WindowLayout(
-            intervals=T,
+            intervals=d.intervals,
             sample_times=times,
-            rows_per_sample=np.concatenate([np.zeros(first, int), rows_per]),
+            rows_per_sample=pat.rows_per_sample,
             row_sample=row_sample,
-            row_edge=row_edge,
-            row_polygon=phase[row_sample],
-            sample_phase=tuple(self._kinds[p] for p in phase),
+            row_edge=pat.row_edge,
+            row_polygon=pat.rel_polygon + p0,
+            sample_phase=pat.sample_phase,
             sample_polygon=phase,
             n_fixed=n_fixed,
+            row_offsets=pat.row_offsets,
+            polygon_span=pat.polygon_span(p0),
         )
         return WindowQP(
             P=d.H,
@@ -214,13 +308,32 @@ class WindowBuilder:
             layout=layout,
             index=index,
             t=float(t_now if t_now is not None else t0),
-            state=np.array(state, float),
+            state=state,
             sampling_id=sid,
             precomputed=d,
             geometry=self.geometry,
             name=name,
+            structure=WindowStructure(
+                row_sample=row_sample, normals=normals, offsets=offsets, Pzu=pred.Pzu, Z0=Z0
+            ),
         )
+
+    def pattern(self, sampling_id: int, phase: np.ndarray, first: int) -> RowPattern:
+        """The :class:`walkqp.structure.RowPattern` of a window (cached).
+
+        Keyed by the sampling id, ``first``, the phases relative to the first
+        one and the signatures (edge counts, kinds) of the phases met.
+        """
+        p0 = phase[0]
+        sig = self.edges.signature[p0 : phase[-1] + 1]
+        key = (sampling_id, first, (phase - p0).tobytes(), sig.tobytes())
+        pat = self._patterns.get(key)
+        if pat is None:
+            if len(self._patterns) >= self.max_patterns:
+                del self._patterns[next(iter(self._patterns))]
+            pat = self._patterns[key] = RowPattern.build(phase, first, self.edges)
+        return pat
 
     def zmp_reference(self, times: np.ndarray) -> np.ndarray:
         """Centre of the support polygon at each time (the S_ref of eq. 11)."""
-        return self._centres[self.timeline.phase_index(times)]
+        return self.edges.centres[self.timeline.phase_index(times)]
