@@ -231,3 +231,23 @@ def test_window_with_structure_pickles_and_keeps_its_matrices(rollouts):
     assert np.array_equal(
         back.structure.GU(np.ones(qp.n_vars)), qp.structure.GU(np.ones(qp.n_vars))
     )
+
+
+def test_isolated_worker_gets_the_dense_window_without_its_structure(rollouts):
+    from walkqp import isolation
+    from walkqp.backends import make_adapter
+    from walkqp.isolation import IsolatedAdapter
+
+    wins = [w.qp for w in rollouts("nominal").windows[:3]]
+    enc = isolation._Worker.encode(
+        type("W", (), {"sent_windows": [], "sent_pre": None, "next_token": 0})(), wins[0]
+    )
+    sent = enc[2]
+    assert sent.structure is None and wins[0].structure is not None
+    assert np.array_equal(sent.G, wins[0].G) and np.array_equal(sent.h, wins[0].h)
+    local = make_adapter("quadprog", "cold")
+    with IsolatedAdapter("quadprog", "cold", time_limit=5.0) as ad:
+        for qp in wins:
+            out = ad.solve(qp, None, None)
+            assert out.found
+            np.testing.assert_allclose(out.x, local.solve(qp, None, None).x, atol=1e-12)

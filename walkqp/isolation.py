@@ -277,7 +277,8 @@ class _Worker:
         ``previous_qp``, the commit) send its token.  Its precomputed sampling
         data is sent once per object, and P is not sent when it is that data's
         Hessian (the builder shares one P per sampling sequence), which the
-        worker restores from it.
+        worker restores from it.  The row structure (``qp.structure``) is not
+        sent: worker backends use the dense matrices.
         """
         if qp is None:
             return None
@@ -288,6 +289,8 @@ class _Worker:
         pre_id = new_pre = None
         p_from_pre = False
         changes: dict[str, Any] = {}
+        if getattr(qp, "structure", None) is not None:
+            changes["structure"] = None  # for in-process structured solvers only
         if pre is not None:
             if self.sent_pre is not pre:
                 self.sent_pre = pre
