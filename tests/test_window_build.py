@@ -251,3 +251,30 @@ def test_isolated_worker_gets_the_dense_window_without_its_structure(rollouts):
             out = ad.solve(qp, None, None)
             assert out.found
             np.testing.assert_allclose(out.x, local.solve(qp, None, None).x, atol=1e-12)
+
+
+def test_lazy_G_is_built_on_first_read_and_travels_built(rollouts):
+    import copy
+    import dataclasses
+
+    from walkqp.lazy import is_built
+
+    ro = rollouts("fast")
+    eager = make_builder(ro.scenario)
+    lazy = make_builder(ro.scenario)
+    lazy.lazy_G = True
+    for t0, state, kw in window_calls(ro)[:9]:
+        a, c = eager.build(t0, state, **kw), lazy.build(t0, state, **kw)
+        assert is_built(a, "G") and not is_built(c, "G")
+        assert c.n_ineq == a.n_ineq and not is_built(c, "G")  # sizes do not build it
+        # a pickle and a copy carry the built array and leave the window's own unbuilt
+        for other in (pickle.loads(pickle.dumps(c)), copy.deepcopy(c)):
+            assert is_built(other, "G") and np.array_equal(other.G, a.G)
+        assert not is_built(c, "G")
+        # dataclasses.replace reads the field: it builds it (once) and shares it
+        other = dataclasses.replace(c, name="x")
+        assert is_built(c, "G") and other.G is c.G
+        G = c.G
+        assert is_built(c, "G") and c.G is G and np.array_equal(G, a.G)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            c.G = G

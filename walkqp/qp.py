@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from walkqp.lazy import DenseField
+
 
 @dataclass(frozen=True)
 class WindowLayout:
@@ -96,7 +98,9 @@ class WindowQP:
     P, q : the Hessian H (2N x 2N, block diagonal, constant per sampling
         sequence) and the gradient g(x_k) of eq. (12).
     G, h : the ZMP constraints (10) as ``G U <= h`` (``G = -Ebar``,
-        ``h = ebar``).
+        ``h = ebar``).  G may be given as a :class:`walkqp.lazy.Deferred`: it
+        is then built on its first read (pickles, copies and
+        ``dataclasses.replace`` carry the built array).
     A, b : equality rows (fast sampling, eq. 16c) or ``None``.
     layout : WindowLayout
     index : int
@@ -126,7 +130,7 @@ class WindowQP:
 
     P: np.ndarray
     q: np.ndarray
-    G: np.ndarray
+    G: np.ndarray = DenseField()  # an array, or a walkqp.lazy.Deferred built on first read
     h: np.ndarray
     A: np.ndarray | None
     b: np.ndarray | None

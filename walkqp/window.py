@@ -24,11 +24,13 @@ id (per distinct gait normal a and sample k) is a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import scipy.linalg
 
 from walkqp.gait import Timeline, geometry_table
+from walkqp.lazy import Deferred
 from walkqp.model import Prediction, predictions
 from walkqp.qp import WindowLayout, WindowQP
 from walkqp.sampling import SamplingError, SamplingScheme
@@ -118,6 +120,10 @@ class WindowBuilder:
         S distinct normals); above it G is built by the broadcast product.
     max_patterns : int
         Row patterns kept (:meth:`pattern`); the oldest is dropped beyond.
+    lazy_G : bool
+        Return windows whose dense G is built on its first read (for a
+        structured solver that reads ``qp.structure`` only).  Off by default:
+        a dense backend would otherwise pay the gather inside its timed solve.
     """
 
     def __init__(
@@ -128,6 +134,7 @@ class WindowBuilder:
         *,
         row_table_limit: int = 32 * 2**20,
         max_patterns: int = 4096,
+        lazy_G: bool = False,
     ) -> None:
         self.scenario = scenario
         self.timeline = timeline
@@ -136,11 +143,15 @@ class WindowBuilder:
         self._data: dict[int, SamplingData] = {}
         self._tables: dict[int, RowTable | None] = {}
         self._sid_at: dict[float, int] = {}
+        # per sampling id: t_k - t_0, Qs', Qr' (C order, for q as (2, N) rows)
         self._cum: dict[int, np.ndarray] = {}
+        self._qt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._patterns: dict[tuple, RowPattern] = {}
         self.max_patterns = int(max_patterns)
+        self.lazy_G = bool(lazy_G)
         # all polygons' rows in one flat table: phase p owns rows start[p]:start[p]+count[p]
         self.edges = EdgeTable.from_timeline(timeline)
+        self._centres_T = np.ascontiguousarray(self.edges.centres.T)  # (2, n_phases)
         self.geometry = geometry_table(timeline)
 
     def data(self, sampling_id: int) -> SamplingData:
@@ -151,6 +162,7 @@ class WindowBuilder:
                 sampling_id, self.scheme.intervals_of(sampling_id), self.scenario
             )
             self._cum[sampling_id] = np.cumsum(d.intervals)  # t_k - t_0
+            self._qt[sampling_id] = (np.ascontiguousarray(d.Qs.T), np.ascontiguousarray(d.Qr.T))
         return d
 
     def row_table(self, sampling_id: int) -> RowTable | None:
@@ -267,16 +279,18 @@ class WindowBuilder:
         flat = pat.rel_flat + e.start[p0]
         normals = e.normals.take(flat, axis=0)
         offsets = e.offsets.take(flat)
-        # G: one gather of precomputed rows [a_x Pzu_k, a_y Pzu_k]
+        # G: one gather of precomputed rows [a_x Pzu_k, a_y Pzu_k] (now or on first read)
         if table is not None:
-            G = table.gather_edges(flat, row_sample)
+            make_G = partial(table.gather_edges, flat, row_sample)
         else:
-            G = dense_rows(normals, pred.Pzu, row_sample)
+            make_G = partial(dense_rows, normals, pred.Pzu, row_sample)
+        G = Deferred(make_G) if self.lazy_G else make_G()
         Z0 = pred.Pzs @ state  # (N, 2): the ZMP with zero jerk, per axis
         nx, ny = normals[:, 0], normals[:, 1]
         h = offsets - (nx * Z0[:, 0].take(row_sample) + ny * Z0[:, 1].take(row_sample))
-        # gradient (12), both axes at once
-        q = (d.Qs @ state + d.Qr @ e.centres[phase]).T.reshape(-1)
+        # gradient (12), both axes at once as rows: [q^x; q^y] = x_hat' Qs' + S_ref' Qr'
+        QsT, QrT = self._qt[sid]
+        q = (state.T @ QsT + self._centres_T.take(phase, axis=1) @ QrT).reshape(-1)
         A = b = None
         n_fixed = 0
         if fixed is not None and len(fixed):
