@@ -168,12 +168,16 @@ def test_precompute_all_builds_every_sequence_before_the_rollout():
     n = b.precompute_all()
     assert n == b.scheme.n_sequences >= 40  # at least the circular pattern of III-E.2
     assert set(b._tables) == set(range(n))
+    n_patterns = len(b._patterns)
     ro = rollout(sc, builder=b)
-    assert ro.ok and b.n_precomputed == n  # the rollout met no new sequence
-    # the same ids in the same order as a builder that met them on the way
-    ref = rollout(sc)
-    assert ref.builder.n_precomputed == n
-    assert [w.qp.sampling_id for w in ro.windows] == [w.qp.sampling_id for w in ref.windows]
+    # the rollout met no new sequence and no new row pattern
+    assert ro.ok and b.n_precomputed == n and len(b._patterns) == n_patterns
+    # the same ids as a scheme that meets the windows one by one
+    fresh = make_builder(sc).scheme
+    settle = sc.settle_windows
+    ids = [fresh.sequence(t0)[0] for t0, _ in b.window_times()]
+    assert [w.qp.sampling_id for w in ro.windows] == ids[settle:]
+    assert fresh.n_sequences == n
     assert len(b.window_times()) == sc.settle_windows + sc.run.windows
 
 

@@ -178,10 +178,19 @@ class WindowBuilder:
         return table
 
     def sequence(self, t0: float) -> int:
-        """Sampling id of the window whose grid starts at ``t0`` (memoized per ``t0``)."""
+        """Sampling id of the window whose grid starts at ``t0``.
+
+        The ``variable`` scheme's search (finest first, III-E.2) is memoized
+        per ``t0`` (up to ``max_patterns`` times ``16`` instants); the other
+        schemes have one sequence and answer at once.
+        """
         sid = self._sid_at.get(t0)
         if sid is None:
-            sid = self._sid_at[t0] = self.scheme.sequence(t0)[0]
+            sid = self.scheme.sequence(t0)[0]
+            if self.scheme.config.scheme == "variable":
+                if len(self._sid_at) >= 16 * self.max_patterns:
+                    self._sid_at.clear()
+                self._sid_at[t0] = sid
         return sid
 
     def window_times(self) -> list[tuple[float, float | None]]:
