@@ -282,3 +282,18 @@ def test_lazy_G_is_built_on_first_read_and_travels_built(rollouts):
         assert is_built(c, "G") and c.G is G and np.array_equal(G, a.G)
         with pytest.raises(dataclasses.FrozenInstanceError):
             c.G = G
+
+
+def test_a_window_time_rebuilt_shares_its_frame_and_only_redoes_the_state_products(rollouts):
+    ro = rollouts("fast")
+    b = make_builder(ro.scenario)
+    t0, state, kw = window_calls(ro)[41]
+    a = b.build(t0, state, **kw)
+    other = state + 0.01
+    c = b.build(t0, other, **kw)
+    assert c.layout is a.layout and c.structure.offsets is a.structure.offsets
+    assert not a.layout.row_sample.flags.writeable and not a.structure.normals.flags.writeable
+    assert np.array_equal(c.G, a.G) and c.G is not a.G  # a fresh G for every window
+    P, q, G, h, *_ = reference_build(b, t0, other, **kw)
+    assert close(c.h, h) and close(c.q, q) and not np.allclose(c.h, a.h)
+    assert np.array_equal(c.structure.Z0, b.data(c.sampling_id).pred.Pzs @ other)

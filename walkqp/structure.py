@@ -24,6 +24,7 @@ table of rows, each with the id of its (exactly) distinct normal.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -89,7 +90,8 @@ class RowTable:
     """All dense constraint rows of one sampling sequence, for every distinct normal.
 
     ``rows[s * N + k] = [a^s_x Pzu_k, a^s_y Pzu_k]`` (2N columns), so that the
-    dense G of a window is ``rows[normal_id * N + row_sample]``, bit for bit
+    dense G of a window is ``rows[normal_id * N + row_sample]`` (``edge_row``
+    is ``normal_id * N`` for each row of the :class:`EdgeTable`), bit for bit
     the product ``a_r * Pzu_k`` (each entry is the same single float product).
     Size ``S N 2N`` doubles.
     """
@@ -109,10 +111,6 @@ class RowTable:
     def gather(self, normal_id: np.ndarray, row_sample: np.ndarray) -> np.ndarray:
         """Dense G (m, 2N) of rows with these normal ids and sample indices."""
         return self.rows.take(normal_id * self.N + row_sample, axis=0)
-
-    def gather_edges(self, flat: np.ndarray, row_sample: np.ndarray) -> np.ndarray:
-        """Dense G (m, 2N) of the edge rows ``flat`` of an :class:`EdgeTable` at these samples."""
-        return self.rows.take(self.edge_row[flat] + row_sample, axis=0)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -209,14 +207,22 @@ class WindowStructure:
     normals : (m, 2) unit outward normal (nx, ny) of each row.
     offsets : (m,) the polygon offset b_r of each row (``a_r . z <= b_r``).
     Pzu : (N, N) lower-triangular ZMP jerk response (eq. 7), the same for both axes.
-    Z0 : (N, 2) ``Pzs x_hat``: the ZMP with zero jerk, per axis.
+    Pzs : (N, 3) ZMP state response (eq. 7).
+    state : (3, 2) the window's x_hat, y_hat.
+    Z0 : (N, 2) ``Pzs [x_hat, y_hat]``: the ZMP with zero jerk, per axis
+        (computed on first read).
     """
 
     row_sample: np.ndarray
     normals: np.ndarray
     offsets: np.ndarray
     Pzu: np.ndarray
-    Z0: np.ndarray
+    Pzs: np.ndarray
+    state: np.ndarray
+
+    @cached_property
+    def Z0(self) -> np.ndarray:
+        return self.Pzs @ self.state
 
     @property
     def N(self) -> int:

@@ -18,7 +18,10 @@ Rows are stacked sample by sample in time order.
 Everything that depends only on {T_k} is a :class:`SamplingData`, computed
 once per sampling id; every dense row ``[a_x Pzu_k, a_y Pzu_k]`` of a sampling
 id (per distinct gait normal a and sample k) is a
-:class:`walkqp.structure.RowTable`, so a window's G is one gather.
+:class:`walkqp.structure.RowTable`, so a window's G is one gather; everything
+about a window that does not depend on the state (its sequence, sample times,
+phases, rows, normals, offsets, layout, the reference's part of g) is a
+:class:`WindowFrame`, computed once per window time.
 """
 
 from __future__ import annotations
@@ -100,15 +103,58 @@ def precompute(sampling_id: int, intervals: tuple[float, ...], sc: Scenario) -> 
     )
 
 
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class WindowFrame:
+    """The state-independent part of one window (see :meth:`WindowBuilder.frame`).
+
+    Attributes
+    ----------
+    sampling_id, data, table : the sequence, its :class:`SamplingData` and row table.
+    times : (N,) sample times t_1..t_N.
+    phase : (N,) phase (polygon id) of each sample.
+    pattern : the :class:`walkqp.structure.RowPattern` of the rows.
+    row_polygon : (m,) phase of each row.
+    layouts : n_fixed -> the window's :class:`walkqp.qp.WindowLayout` (built on
+        first use: every window built at this time shares it; it is frozen and
+        its arrays are read-only).
+    normals, offsets : (m, 2), (m,) each row's a_r and b_r.
+    table_rows : (m,) each row's row in ``table.rows`` (None without a table).
+    h_state : (m, 6) row r is ``a_r (x) Pzs_k`` laid out against ``x_hat.ravel()``
+        (C order of the (3, 2) state), so ``h = b - h_state @ state.ravel()``.
+    q_ref : (2, N) ``S_ref' Qr'``: the reference's part of the gradient (12),
+        S_ref the centre of each sample's polygon (eq. 11).
+    """
+
+    sampling_id: int
+    data: SamplingData
+    table: RowTable | None
+    times: np.ndarray
+    phase: np.ndarray
+    pattern: RowPattern
+    row_polygon: np.ndarray
+    layouts: dict[int, WindowLayout]
+    normals: np.ndarray
+    offsets: np.ndarray
+    table_rows: np.ndarray | None
+    h_state: np.ndarray
+    q_ref: np.ndarray
+
+
 class WindowBuilder:
     """Builds the window QPs of one scenario, caching per sampling sequence.
 
     Off-line (per sampling id, on first use or in :meth:`precompute_all`): the
     :class:`SamplingData` and a :class:`walkqp.structure.RowTable` of every
     dense constraint row ``[a_x Pzu_k, a_y Pzu_k]`` (each distinct gait normal
-    a, each sample k).  On-line, :meth:`build` is vector operations only: the
-    rows of the window are gathered from the table, ``h`` and ``q`` are small
-    products with the state.
+    a, each sample k); per window time, a :class:`WindowFrame`.  On-line,
+    :meth:`build` is a few vector operations: the rows of the window are
+    gathered from the table, ``h`` and ``q`` are small products with the
+    state.
 
     Parameters
     ----------
@@ -119,7 +165,8 @@ class WindowBuilder:
         Largest row table kept per sampling id, in bytes (``S N 2N`` doubles,
         S distinct normals); above it G is built by the broadcast product.
     max_patterns : int
-        Row patterns kept (:meth:`pattern`); the oldest is dropped beyond.
+        Row patterns (:meth:`pattern`) and window frames (:meth:`frame`) kept;
+        the oldest is dropped beyond.
     lazy_G : bool
         Return windows whose dense G is built on its first read (for a
         structured solver that reads ``qp.structure`` only).  Off by default:
@@ -133,7 +180,7 @@ class WindowBuilder:
         scheme: SamplingScheme,
         *,
         row_table_limit: int = 32 * 2**20,
-        max_patterns: int = 4096,
+        max_patterns: int = 2048,
         lazy_G: bool = False,
     ) -> None:
         self.scenario = scenario
@@ -147,6 +194,7 @@ class WindowBuilder:
         self._cum: dict[int, np.ndarray] = {}
         self._qt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._patterns: dict[tuple, RowPattern] = {}
+        self._frames: dict[tuple[float, float | None], WindowFrame] = {}
         self.max_patterns = int(max_patterns)
         self.lazy_G = bool(lazy_G)
         # all polygons' rows in one flat table: phase p owns rows start[p]:start[p]+count[p]
@@ -224,16 +272,9 @@ class WindowBuilder:
         """
         for t0, t_now in self.window_times() if windows is None else windows:
             try:
-                sid = self.sequence(t0)
+                self.frame(t0, t_now)
             except SamplingError:
                 continue
-            self.data(sid)
-            self.row_table(sid)
-            times = t0 + self._cum[sid]
-            first = 0
-            if t_now is not None and t_now > t0:
-                first = int(np.searchsorted(times, t_now + 1e-9, side="left"))
-            self.pattern(sid, self.timeline.phase_index(times), first)
         return len(self._data)
 
     @property
@@ -257,7 +298,9 @@ class WindowBuilder:
         from the row table) and ``h_r = b_r - a_r . Z0_k`` with
         ``Z0 = Pzs [x_hat, y_hat]``; gradient (12) ``q = Qs x_hat + Qr S_ref``
         per axis.  The returned QP carries ``structure``
-        (:class:`walkqp.structure.WindowStructure`).
+        (:class:`walkqp.structure.WindowStructure`).  Windows built at the
+        same ``(t0, t_now)`` share their (frozen, read-only) layout and row
+        data; P is the sequence's H; q, G, h, A, b are new arrays.
 
         Parameters
         ----------
@@ -269,37 +312,24 @@ class WindowBuilder:
         fixed : (j, 2) jerks already applied since t0 (``fast``, eq. 16c): one
             equality row per axis and sub-interval.
         """
-        sid = self.sequence(t0)
-        d = self.data(sid)
-        table = self._tables[sid] if sid in self._tables else self.row_table(sid)
+        f = self._frames.get((t0, t_now))
+        if f is None:
+            f = self.frame(t0, t_now)
+        d = f.data
         pred = d.pred
         N = d.N
-        e = self.edges
         state = np.array(state, float)
-        times = t0 + self._cum[sid]
-        phase = self.timeline.phase_index(times)
-        first = 0
-        if t_now is not None and t_now > t0:
-            first = int(np.searchsorted(times, t_now + 1e-9, side="left"))
-        pat = self.pattern(sid, phase, first)
-        # rows of this window: the pattern's, shifted to its first phase p0
-        p0 = int(phase[0])
-        row_sample = pat.row_sample
-        flat = pat.rel_flat + e.start[p0]
-        normals = e.normals.take(flat, axis=0)
-        offsets = e.offsets.take(flat)
+        row_sample = f.pattern.row_sample
         # G: one gather of precomputed rows [a_x Pzu_k, a_y Pzu_k] (now or on first read)
-        if table is not None:
-            make_G = partial(table.gather_edges, flat, row_sample)
+        if f.table is not None:
+            make_G = partial(f.table.rows.take, f.table_rows, 0)
         else:
-            make_G = partial(dense_rows, normals, pred.Pzu, row_sample)
+            make_G = partial(dense_rows, f.normals, pred.Pzu, row_sample)
         G = Deferred(make_G) if self.lazy_G else make_G()
-        Z0 = pred.Pzs @ state  # (N, 2): the ZMP with zero jerk, per axis
-        nx, ny = normals[:, 0], normals[:, 1]
-        h = offsets - (nx * Z0[:, 0].take(row_sample) + ny * Z0[:, 1].take(row_sample))
+        # h_r = b_r - a_r . (Pzs_k [x_hat, y_hat]) as one product with the state's 6 entries
+        h = f.offsets - f.h_state @ state.reshape(6)
         # gradient (12), both axes at once as rows: [q^x; q^y] = x_hat' Qs' + S_ref' Qr'
-        QsT, QrT = self._qt[sid]
-        q = (state.T @ QsT + self._centres_T.take(phase, axis=1) @ QrT).reshape(-1)
+        q = (state.T @ self._qt[f.sampling_id][0] + f.q_ref).reshape(-1)
         A = b = None
         n_fixed = 0
         if fixed is not None and len(fixed):
@@ -308,19 +338,9 @@ class WindowBuilder:
             A[np.arange(n_fixed), np.arange(n_fixed)] = 1.0
             A[n_fixed + np.arange(n_fixed), N + np.arange(n_fixed)] = 1.0
             b = np.concatenate([fixed[:, 0], fixed[:, 1]]).astype(float)
-        layout = WindowLayout(
-            intervals=d.intervals,
-            sample_times=times,
-            rows_per_sample=pat.rows_per_sample,
-            row_sample=row_sample,
-            row_edge=pat.row_edge,
-            row_polygon=pat.rel_polygon + p0,
-            sample_phase=pat.sample_phase,
-            sample_polygon=phase,
-            n_fixed=n_fixed,
-            row_offsets=pat.row_offsets,
-            polygon_span=pat.polygon_span(p0),
-        )
+        layout = f.layouts.get(n_fixed)
+        if layout is None:
+            layout = f.layouts[n_fixed] = self._layout(f, n_fixed)
         return WindowQP(
             P=d.H,
             q=q,
@@ -332,14 +352,81 @@ class WindowBuilder:
             index=index,
             t=float(t_now if t_now is not None else t0),
             state=state,
-            sampling_id=sid,
+            sampling_id=f.sampling_id,
             precomputed=d,
             geometry=self.geometry,
             name=name,
             structure=WindowStructure(
-                row_sample=row_sample, normals=normals, offsets=offsets, Pzu=pred.Pzu, Z0=Z0
+                row_sample=row_sample,
+                normals=f.normals,
+                offsets=f.offsets,
+                Pzu=pred.Pzu,
+                Pzs=pred.Pzs,
+                state=state,
             ),
         )
+
+    @staticmethod
+    def _layout(f: WindowFrame, n_fixed: int) -> WindowLayout:
+        pat = f.pattern
+        return WindowLayout(
+            intervals=f.data.intervals,
+            sample_times=f.times,
+            rows_per_sample=pat.rows_per_sample,
+            row_sample=pat.row_sample,
+            row_edge=pat.row_edge,
+            row_polygon=f.row_polygon,
+            sample_phase=pat.sample_phase,
+            sample_polygon=f.phase,
+            n_fixed=n_fixed,
+            row_offsets=pat.row_offsets,
+            polygon_span=pat.polygon_span(int(f.phase[0])),
+        )
+
+    def frame(self, t0: float, t_now: float | None = None) -> WindowFrame:
+        """Everything about the window at ``(t0, t_now)`` that does not depend on the state.
+
+        The sampling id and its data, the sample times t_k = t_0 + sum T_i and
+        their phases, the row pattern, and per row its edge, normal, offset
+        and row of the row table; cached per ``(t0, t_now)`` (up to
+        ``max_patterns`` windows), so a window built again (a replay, or
+        after :meth:`precompute_all`) only does the products with the state.
+        """
+        sid = self.sequence(t0)
+        d = self.data(sid)
+        table = self.row_table(sid)
+        e = self.edges
+        times = t0 + self._cum[sid]
+        phase = self.timeline.phase_index(times)
+        first = 0
+        if t_now is not None and t_now > t0:
+            first = int(np.searchsorted(times, t_now + 1e-9, side="left"))
+        pat = self.pattern(sid, phase, first)
+        p0 = int(phase[0])
+        flat = pat.rel_flat + e.start[p0]  # each row's index in the edge table
+        normals = e.normals.take(flat, axis=0)
+        f = WindowFrame(
+            sampling_id=sid,
+            data=d,
+            table=table,
+            times=_readonly(times),
+            phase=_readonly(phase),
+            pattern=pat,
+            row_polygon=_readonly(pat.rel_polygon + p0),
+            layouts={},
+            normals=_readonly(normals),
+            offsets=_readonly(e.offsets.take(flat)),
+            table_rows=None if table is None else table.edge_row[flat] + pat.row_sample,
+            # row r: [a_x Pzs_k0, a_y Pzs_k0, a_x Pzs_k1, ...] against state.ravel()
+            h_state=_readonly(
+                (d.pred.Pzs[pat.row_sample][:, :, None] * normals[:, None, :]).reshape(-1, 6)
+            ),
+            q_ref=_readonly(self._centres_T.take(phase, axis=1) @ self._qt[sid][1]),
+        )
+        if len(self._frames) >= self.max_patterns:
+            del self._frames[next(iter(self._frames))]
+        self._frames[(t0, t_now)] = f
+        return f
 
     def pattern(self, sampling_id: int, phase: np.ndarray, first: int) -> RowPattern:
         """The :class:`walkqp.structure.RowPattern` of a window (cached).
