@@ -172,7 +172,7 @@ def rollout(
     import time
 
     builder = builder or make_builder(sc)
-    builder.precompute_all()  # every sequence and row pattern: no first use in build_times
+    builder.precompute_all()  # sequences, row tables, window frames: no first use in build_times
     out = Rollout(sc, builder.timeline, builder)
     traj: dict[str, list] = {k: [] for k in TRAJECTORY_COLUMNS}
     out.trajectory = traj

@@ -195,6 +195,7 @@ class WindowBuilder:
         self._qt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._patterns: dict[tuple, RowPattern] = {}
         self._frames: dict[tuple[float, float | None], WindowFrame] = {}
+        self._fixed_rows: dict[tuple[int, int], np.ndarray] = {}
         self.max_patterns = int(max_patterns)
         self.lazy_G = bool(lazy_G)
         # all polygons' rows in one flat table: phase p owns rows start[p]:start[p]+count[p]
@@ -265,16 +266,23 @@ class WindowBuilder:
         For each ``(t0, t_now)`` (default: :meth:`window_times`, the whole
         rollout) the sampling sequence is found and memoized, its
         :class:`SamplingData` and row table are built, and the window's row
-        pattern is cached, in the order the rollout meets them (so the
+        pattern, frame and layout are cached, in the order the rollout meets them (so the
         sampling ids are the same as without it).  None of this depends on
         the state.  A window that cannot be sampled is skipped (the rollout
         itself reports it).  Returns the number of sampling ids known.
         """
+        dt = self.scenario.sampling.control_dt
         for t0, t_now in self.window_times() if windows is None else windows:
             try:
-                self.frame(t0, t_now)
+                f = self.frame(t0, t_now)
             except SamplingError:
                 continue
+            # the rollout fixes the jerks applied since t0, one per control period
+            n_fixed = 0 if t_now is None else int(round((t_now - t0) / dt))
+            if n_fixed not in f.layouts:
+                f.layouts[n_fixed] = self._layout(f, n_fixed)
+            if n_fixed:
+                self.fixed_rows(f.data.N, n_fixed)
         return len(self._data)
 
     @property
@@ -317,7 +325,6 @@ class WindowBuilder:
             f = self.frame(t0, t_now)
         d = f.data
         pred = d.pred
-        N = d.N
         state = np.array(state, float)
         row_sample = f.pattern.row_sample
         # G: one gather of precomputed rows [a_x Pzu_k, a_y Pzu_k] (now or on first read)
@@ -334,10 +341,8 @@ class WindowBuilder:
         n_fixed = 0
         if fixed is not None and len(fixed):
             n_fixed = len(fixed)
-            A = np.zeros((2 * n_fixed, 2 * N))
-            A[np.arange(n_fixed), np.arange(n_fixed)] = 1.0
-            A[n_fixed + np.arange(n_fixed), N + np.arange(n_fixed)] = 1.0
-            b = np.concatenate([fixed[:, 0], fixed[:, 1]]).astype(float)
+            A = self.fixed_rows(d.N, n_fixed)
+            b = np.array(fixed, dtype=float).T.reshape(-1)  # [u^x_0..; u^y_0..], own copy
         layout = f.layouts.get(n_fixed)
         if layout is None:
             layout = f.layouts[n_fixed] = self._layout(f, n_fixed)
@@ -365,6 +370,20 @@ class WindowBuilder:
                 state=state,
             ),
         )
+
+    def fixed_rows(self, N: int, n_fixed: int) -> np.ndarray:
+        """A of the equality rows (16c) fixing the first ``n_fixed`` jerks per axis.
+
+        Rows i and n_fixed + i select u^x_i and u^y_i; (2 n_fixed, 2N),
+        shared by every window with these sizes and read-only, like P.
+        """
+        A = self._fixed_rows.get((N, n_fixed))
+        if A is None:
+            A = np.zeros((2 * n_fixed, 2 * N))
+            A[np.arange(n_fixed), np.arange(n_fixed)] = 1.0
+            A[n_fixed + np.arange(n_fixed), N + np.arange(n_fixed)] = 1.0
+            A = self._fixed_rows[(N, n_fixed)] = _readonly(A)
+        return A
 
     @staticmethod
     def _layout(f: WindowFrame, n_fixed: int) -> WindowLayout:
