@@ -7,8 +7,8 @@ import inspect
 import numpy as np
 import pytest
 
-from walkqp.backends import info as BI
 from walkqp import backends as B
+from walkqp.backends import info as BI
 
 N_WINDOWS = 35  # a hot chain over >= 30 consecutive windows
 

@@ -43,8 +43,7 @@ def time_builds(ro: Rollout, indices: Iterable[int], repeats: int = 5) -> dict[i
     """
     by_index = {w.qp.index: w.qp for w in ro.windows if w.qp is not None}
     builder = ro.builder
-    sc = ro.scenario
-    builder.precompute_all((sc.settle_windows + sc.run.windows + 1) * sc.sampling.control_dt)
+    builder.precompute_all()
     out: dict[int, float] = {}
     perf = time.perf_counter_ns
     enabled = gc.isenabled()

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from walkqp.mpc.lazy import DenseField
+
 
 @dataclass(frozen=True)
 class WindowLayout:
@@ -96,7 +98,9 @@ class WindowQP:
     P, q : the Hessian H (2N x 2N, block diagonal, constant per sampling
         sequence) and the gradient g(x_k) of eq. (12).
     G, h : the ZMP constraints (10) as ``G U <= h`` (``G = -Ebar``,
-        ``h = ebar``).
+        ``h = ebar``).  G may be given as a :class:`walkqp.mpc.lazy.Deferred`: it
+        is then built on its first read (pickles, copies and
+        ``dataclasses.replace`` carry the built array).
     A, b : equality rows (fast sampling, eq. 16c) or ``None``.
     layout : WindowLayout
     index : int
@@ -117,11 +121,16 @@ class WindowQP:
         vertices per phase) used by the hot start; shared, read-only.
     name : str
         ``"<scenario>_w<index>"``.
+    structure : Any
+        The :class:`walkqp.mpc.structure.WindowStructure` of the rows (sample,
+        unit normal and offset of each row, Pzu, Z0 = Pzs x_hat) when the
+        window builder made it, else ``None``: ``G U`` and ``h`` from two
+        triangular products instead of the dense G.
     """
 
     P: np.ndarray
     q: np.ndarray
-    G: np.ndarray
+    G: np.ndarray = DenseField()  # an array, or a walkqp.mpc.lazy.Deferred built on first read
     h: np.ndarray
     A: np.ndarray | None
     b: np.ndarray | None
@@ -133,6 +142,7 @@ class WindowQP:
     precomputed: Any = field(default=None, repr=False, compare=False)
     geometry: Any = field(default=None, repr=False, compare=False)
     name: str = ""
+    structure: Any = field(default=None, repr=False, compare=False)
 
     @property
     def n_vars(self) -> int:
@@ -140,7 +150,7 @@ class WindowQP:
 
     @property
     def n_ineq(self) -> int:
-        return int(self.G.shape[0])
+        return int(self.h.shape[0])
 
     @property
     def n_eq(self) -> int:

@@ -16,21 +16,29 @@ with S_ref the centre of the support polygon of each sample.  Constraints
 Rows are stacked sample by sample in time order.
 
 Everything that depends only on {T_k} is a :class:`SamplingData`, computed
-once per sampling id.
+once per sampling id; every dense row ``[a_x Pzu_k, a_y Pzu_k]`` of a sampling
+id (per distinct gait normal a and sample k) is a
+:class:`walkqp.mpc.structure.RowTable`, so a window's G is one gather; everything
+about a window that does not depend on the state (its sequence, sample times,
+phases, rows, normals, offsets, layout, the reference's part of g) is a
+:class:`WindowFrame`, computed once per window time.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import scipy.linalg
 
 from walkqp.mpc.gait import Timeline, geometry_table
+from walkqp.mpc.lazy import Deferred
 from walkqp.mpc.model import Prediction, predictions
 from walkqp.mpc.qp import WindowLayout, WindowQP
-from walkqp.mpc.sampling import SamplingScheme
+from walkqp.mpc.sampling import SamplingError, SamplingScheme
 from walkqp.mpc.scenario import Scenario
+from walkqp.mpc.structure import EdgeTable, RowPattern, RowTable, WindowStructure, dense_rows
 
 
 @dataclass(frozen=True)
@@ -95,29 +103,104 @@ def precompute(sampling_id: int, intervals: tuple[float, ...], sc: Scenario) -> 
     )
 
 
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class WindowFrame:
+    """The state-independent part of one window (see :meth:`WindowBuilder.frame`).
+
+    Attributes
+    ----------
+    sampling_id, data, table : the sequence, its :class:`SamplingData` and row table.
+    times : (N,) sample times t_1..t_N.
+    phase : (N,) phase (polygon id) of each sample.
+    pattern : the :class:`walkqp.mpc.structure.RowPattern` of the rows.
+    row_polygon : (m,) phase of each row.
+    layouts : n_fixed -> the window's :class:`walkqp.mpc.qp.WindowLayout` (built on
+        first use: every window built at this time shares it; it is frozen and
+        its arrays are read-only).
+    normals, offsets : (m, 2), (m,) each row's a_r and b_r.
+    table_rows : (m,) each row's row in ``table.rows`` (None without a table).
+    h_state : (m, 6) row r is ``a_r (x) Pzs_k`` laid out against ``x_hat.ravel()``
+        (C order of the (3, 2) state), so ``h = b - h_state @ state.ravel()``.
+    q_ref : (2, N) ``S_ref' Qr'``: the reference's part of the gradient (12),
+        S_ref the centre of each sample's polygon (eq. 11).
+    """
+
+    sampling_id: int
+    data: SamplingData
+    table: RowTable | None
+    times: np.ndarray
+    phase: np.ndarray
+    pattern: RowPattern
+    row_polygon: np.ndarray
+    layouts: dict[int, WindowLayout]
+    normals: np.ndarray
+    offsets: np.ndarray
+    table_rows: np.ndarray | None
+    h_state: np.ndarray
+    q_ref: np.ndarray
+
+
 class WindowBuilder:
     """Builds the window QPs of one scenario, caching per sampling sequence.
+
+    Off-line (per sampling id, on first use or in :meth:`precompute_all`): the
+    :class:`SamplingData` and a :class:`walkqp.mpc.structure.RowTable` of every
+    dense constraint row ``[a_x Pzu_k, a_y Pzu_k]`` (each distinct gait normal
+    a, each sample k); per window time, a :class:`WindowFrame`.  On-line,
+    :meth:`build` is a few vector operations: the rows of the window are
+    gathered from the table, ``h`` and ``q`` are small products with the
+    state.
 
     Parameters
     ----------
     scenario : Scenario
     timeline : Timeline
     scheme : SamplingScheme
+    row_table_limit : int
+        Largest row table kept per sampling id, in bytes (``S N 2N`` doubles,
+        S distinct normals); above it G is built by the broadcast product.
+    max_patterns : int
+        Row patterns (:meth:`pattern`) and window frames (:meth:`frame`) kept;
+        the oldest is dropped beyond.
+    lazy_G : bool
+        Return windows whose dense G is built on its first read (for a
+        structured solver that reads ``qp.structure`` only).  Off by default:
+        a dense backend would otherwise pay the gather inside its timed solve.
     """
 
-    def __init__(self, scenario: Scenario, timeline: Timeline, scheme: SamplingScheme) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        timeline: Timeline,
+        scheme: SamplingScheme,
+        *,
+        row_table_limit: int = 32 * 2**20,
+        max_patterns: int = 2048,
+        lazy_G: bool = False,
+    ) -> None:
         self.scenario = scenario
         self.timeline = timeline
         self.scheme = scheme
+        self.row_table_limit = int(row_table_limit)
         self._data: dict[int, SamplingData] = {}
-        ph = timeline.phases
+        self._tables: dict[int, RowTable | None] = {}
+        self._sid_at: dict[float, int] = {}
+        # per sampling id: t_k - t_0, Qs', Qr' (C order, for q as (2, N) rows)
+        self._cum: dict[int, np.ndarray] = {}
+        self._qt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._patterns: dict[tuple, RowPattern] = {}
+        self._frames: dict[tuple[float, float | None], WindowFrame] = {}
+        self._fixed_rows: dict[tuple[int, int], np.ndarray] = {}
+        self.max_patterns = int(max_patterns)
+        self.lazy_G = bool(lazy_G)
         # all polygons' rows in one flat table: phase p owns rows start[p]:start[p]+count[p]
-        self._count = np.array([p.polygon.n_edges for p in ph], dtype=int)
-        self._start = np.concatenate(([0], np.cumsum(self._count)[:-1])).astype(int)
-        self._normals = np.vstack([p.polygon.normals for p in ph])
-        self._offsets = np.concatenate([p.polygon.offsets for p in ph])
-        self._centres = np.array([p.polygon.centre for p in ph])
-        self._kinds = [p.kind for p in ph]
+        self.edges = EdgeTable.from_timeline(timeline)
+        self._centres_T = np.ascontiguousarray(self.edges.centres.T)  # (2, n_phases)
         self.geometry = geometry_table(timeline)
 
     def data(self, sampling_id: int) -> SamplingData:
@@ -127,7 +210,80 @@ class WindowBuilder:
             d = self._data[sampling_id] = precompute(
                 sampling_id, self.scheme.intervals_of(sampling_id), self.scenario
             )
+            self._cum[sampling_id] = np.cumsum(d.intervals)  # t_k - t_0
+            self._qt[sampling_id] = (np.ascontiguousarray(d.Qs.T), np.ascontiguousarray(d.Qr.T))
         return d
+
+    def row_table(self, sampling_id: int) -> RowTable | None:
+        """The dense-row table of a sampling id (None when over ``row_table_limit``)."""
+        if sampling_id in self._tables:
+            return self._tables[sampling_id]
+        N = self.data(sampling_id).N
+        S = self.edges.unique_normals.shape[0]
+        table = None
+        if S * N * 2 * N * 8 <= self.row_table_limit:
+            table = RowTable.build(self.data(sampling_id).pred.Pzu, self.edges)
+        self._tables[sampling_id] = table
+        return table
+
+    def sequence(self, t0: float) -> int:
+        """Sampling id of the window whose grid starts at ``t0``.
+
+        The ``variable`` scheme's search (finest first, III-E.2) is memoized
+        per ``t0`` (up to ``max_patterns`` times ``16`` instants); the other
+        schemes have one sequence and answer at once.
+        """
+        sid = self._sid_at.get(t0)
+        if sid is None:
+            sid = self.scheme.sequence(t0)[0]
+            if self.scheme.config.scheme == "variable":
+                if len(self._sid_at) >= 16 * self.max_patterns:
+                    self._sid_at.clear()
+                self._sid_at[t0] = sid
+        return sid
+
+    def window_times(self) -> list[tuple[float, float | None]]:
+        """``(t0, t_now)`` of every window of the scenario's rollout, in order.
+
+        Window w (settling included) is at ``t = w dt``; with ``substeps``
+        windows per regular interval (``fast``) its grid starts at
+        ``t0 = t - j dt``, ``j = w mod substeps``, and ``t_now = t``; otherwise
+        ``t0 = t`` and ``t_now = None``, as :func:`walkqp.mpc.closedloop.rollout`
+        calls :meth:`build`.
+        """
+        sc = self.scenario
+        dt = sc.sampling.control_dt
+        sub = self.scheme.substeps
+        out: list[tuple[float, float | None]] = []
+        for w in range(sc.settle_windows + sc.run.windows):
+            t = w * dt
+            out.append((t - (w % sub) * dt, t) if sub > 1 else (t, None))
+        return out
+
+    def precompute_all(self, windows: list[tuple[float, float | None]] | None = None) -> int:
+        """Compute, before any timed window, everything the windows will need.
+
+        For each ``(t0, t_now)`` (default: :meth:`window_times`, the whole
+        rollout) the sampling sequence is found and memoized, its
+        :class:`SamplingData` and row table are built, and the window's row
+        pattern, frame and layout are cached, in the order the rollout meets them (so the
+        sampling ids are the same as without it).  None of this depends on
+        the state.  A window that cannot be sampled is skipped (the rollout
+        itself reports it).  Returns the number of sampling ids known.
+        """
+        dt = self.scenario.sampling.control_dt
+        for t0, t_now in self.window_times() if windows is None else windows:
+            try:
+                f = self.frame(t0, t_now)
+            except SamplingError:
+                continue
+            # the rollout fixes the jerks applied since t0, one per control period
+            n_fixed = 0 if t_now is None else int(round((t_now - t0) / dt))
+            if n_fixed not in f.layouts:
+                f.layouts[n_fixed] = self._layout(f, n_fixed)
+            if n_fixed:
+                self.fixed_rows(f.data.N, n_fixed)
+        return len(self._data)
 
     @property
     def n_precomputed(self) -> int:
@@ -145,6 +301,15 @@ class WindowBuilder:
     ) -> WindowQP:
         """The QP of the window whose grid starts at ``t0`` from ``state`` (3, 2).
 
+        Rows (5, 9, 10) sample by sample in time order: for row r of sample k
+        with normal a_r, offset b_r, ``G_r = [a_x Pzu_k, a_y Pzu_k]`` (gathered
+        from the row table) and ``h_r = b_r - a_r . Z0_k`` with
+        ``Z0 = Pzs [x_hat, y_hat]``; gradient (12) ``q = Qs x_hat + Qr S_ref``
+        per axis.  The returned QP carries ``structure``
+        (:class:`walkqp.mpc.structure.WindowStructure`).  Windows built at the
+        same ``(t0, t_now)`` share their (frozen, read-only) layout and row
+        data; P is the sequence's H; q, G, h, A, b are new arrays.
+
         Parameters
         ----------
         t0 : start of the sampling grid (for ``fast``, the last regular instant).
@@ -155,55 +320,32 @@ class WindowBuilder:
         fixed : (j, 2) jerks already applied since t0 (``fast``, eq. 16c): one
             equality row per axis and sub-interval.
         """
-        sid, intervals = self.scheme.sequence(t0)
-        d = self.data(sid)
+        f = self._frames.get((t0, t_now))
+        if f is None:
+            f = self.frame(t0, t_now)
+        d = f.data
         pred = d.pred
-        N = d.N
-        T = d.intervals
-        times = t0 + np.cumsum(T)
-        phase = self.timeline.phase_index(times)
-        first = 0
-        if t_now is not None and t_now > t0:
-            first = int(np.searchsorted(times, t_now + 1e-9, side="left"))
-        # constraint rows, sample by sample
-        pids = phase[first:]
-        rows_per = self._count[pids]
-        row_sample = np.repeat(np.arange(first, N), rows_per)
-        row_start = np.cumsum(rows_per) - rows_per  # first row of each sample
-        row_edge = np.arange(row_sample.shape[0]) - np.repeat(row_start, rows_per)
-        flat = np.repeat(self._start[pids], rows_per) + row_edge
-        normals = self._normals[flat]
-        offsets = self._offsets[flat]
-        # row r = [a_x Pzu_k, a_y Pzu_k]: one broadcast product laid out as (m, 2, N)
-        G = (normals[:, :, None] * pred.Pzu[row_sample][:, None, :]).reshape(
-            row_sample.shape[0], 2 * N
-        )
-        zs = pred.Pzs[row_sample] @ state  # (m, 2): free ZMP response per axis
-        h = offsets - np.einsum("ij,ij->i", normals, zs)
-        # gradient
-        sref = self._centres[phase]  # (N, 2)
-        qx = d.Qs @ state[:, 0] + d.Qr @ sref[:, 0]
-        qy = d.Qs @ state[:, 1] + d.Qr @ sref[:, 1]
-        q = np.concatenate([qx, qy])
+        state = np.array(state, float)
+        row_sample = f.pattern.row_sample
+        # G: one gather of precomputed rows [a_x Pzu_k, a_y Pzu_k] (now or on first read)
+        if f.table is not None:
+            make_G = partial(f.table.rows.take, f.table_rows, 0)
+        else:
+            make_G = partial(dense_rows, f.normals, pred.Pzu, row_sample)
+        G = Deferred(make_G) if self.lazy_G else make_G()
+        # h_r = b_r - a_r . (Pzs_k [x_hat, y_hat]) as one product with the state's 6 entries
+        h = f.offsets - f.h_state @ state.reshape(6)
+        # gradient (12), both axes at once as rows: [q^x; q^y] = x_hat' Qs' + S_ref' Qr'
+        q = (state.T @ self._qt[f.sampling_id][0] + f.q_ref).reshape(-1)
         A = b = None
         n_fixed = 0
         if fixed is not None and len(fixed):
             n_fixed = len(fixed)
-            A = np.zeros((2 * n_fixed, 2 * N))
-            A[np.arange(n_fixed), np.arange(n_fixed)] = 1.0
-            A[n_fixed + np.arange(n_fixed), N + np.arange(n_fixed)] = 1.0
-            b = np.concatenate([fixed[:, 0], fixed[:, 1]]).astype(float)
-        layout = WindowLayout(
-            intervals=T,
-            sample_times=times,
-            rows_per_sample=np.concatenate([np.zeros(first, int), rows_per]),
-            row_sample=row_sample,
-            row_edge=row_edge,
-            row_polygon=phase[row_sample],
-            sample_phase=tuple(self._kinds[p] for p in phase),
-            sample_polygon=phase,
-            n_fixed=n_fixed,
-        )
+            A = self.fixed_rows(d.N, n_fixed)
+            b = np.array(fixed, dtype=float).T.reshape(-1)  # [u^x_0..; u^y_0..], own copy
+        layout = f.layouts.get(n_fixed)
+        if layout is None:
+            layout = f.layouts[n_fixed] = self._layout(f, n_fixed)
         return WindowQP(
             P=d.H,
             q=q,
@@ -214,11 +356,19 @@ class WindowBuilder:
             layout=layout,
             index=index,
             t=float(t_now if t_now is not None else t0),
-            state=np.array(state, float),
-            sampling_id=sid,
+            state=state,
+            sampling_id=f.sampling_id,
             precomputed=d,
             geometry=self.geometry,
             name=name,
+            structure=WindowStructure(
+                row_sample=row_sample,
+                normals=f.normals,
+                offsets=f.offsets,
+                Pzu=pred.Pzu,
+                Pzs=pred.Pzs,
+                state=state,
+            ),
         )
 
     def rebuild(self, qp: WindowQP) -> WindowQP:
@@ -234,21 +384,103 @@ class WindowBuilder:
         if n and qp.b is not None:
             fixed = np.column_stack([qp.b[:n], qp.b[n : 2 * n]])
             return self.build(t0, qp.state, index=qp.index, t_now=qp.t, fixed=fixed, name=qp.name)
-        t_now = qp.t if qp.t > t0 + 1e-12 else None
+        # as the rollout calls it: fast sampling always passes t_now (= t0 at a
+        # regular instant), the others never
+        t_now = qp.t if self.scheme.substeps > 1 else None
         return self.build(t0, qp.state, index=qp.index, t_now=t_now, name=qp.name)
 
-    def precompute_all(self, t_end: float) -> int:
-        """Precompute the sampling data of every sequence used up to ``t_end``.
+    def fixed_rows(self, N: int, n_fixed: int) -> np.ndarray:
+        """A of the equality rows (16c) fixing the first ``n_fixed`` jerks per axis.
 
-        Variable sampling cycles through a fixed set of sequences; building them
-        all before a timed run keeps the first use of a sequence out of it.
-        Returns the number of sequences precomputed.
+        Rows i and n_fixed + i select u^x_i and u^y_i; (2 n_fixed, 2N),
+        shared by every window with these sizes and read-only, like P.
         """
-        dt = self.scenario.sampling.control_dt
-        for k in range(int(round(t_end / dt)) + 1):
-            self.data(self.scheme.sequence(k * dt)[0])
-        return self.n_precomputed
+        A = self._fixed_rows.get((N, n_fixed))
+        if A is None:
+            A = np.zeros((2 * n_fixed, 2 * N))
+            A[np.arange(n_fixed), np.arange(n_fixed)] = 1.0
+            A[n_fixed + np.arange(n_fixed), N + np.arange(n_fixed)] = 1.0
+            A = self._fixed_rows[(N, n_fixed)] = _readonly(A)
+        return A
+
+    @staticmethod
+    def _layout(f: WindowFrame, n_fixed: int) -> WindowLayout:
+        pat = f.pattern
+        return WindowLayout(
+            intervals=f.data.intervals,
+            sample_times=f.times,
+            rows_per_sample=pat.rows_per_sample,
+            row_sample=pat.row_sample,
+            row_edge=pat.row_edge,
+            row_polygon=f.row_polygon,
+            sample_phase=pat.sample_phase,
+            sample_polygon=f.phase,
+            n_fixed=n_fixed,
+            row_offsets=pat.row_offsets,
+            polygon_span=pat.polygon_span(int(f.phase[0])),
+        )
+
+    def frame(self, t0: float, t_now: float | None = None) -> WindowFrame:
+        """Everything about the window at ``(t0, t_now)`` that does not depend on the state.
+
+        The sampling id and its data, the sample times t_k = t_0 + sum T_i and
+        their phases, the row pattern, and per row its edge, normal, offset
+        and row of the row table; cached per ``(t0, t_now)`` (up to
+        ``max_patterns`` windows), so a window built again (a replay, or
+        after :meth:`precompute_all`) only does the products with the state.
+        """
+        sid = self.sequence(t0)
+        d = self.data(sid)
+        table = self.row_table(sid)
+        e = self.edges
+        times = t0 + self._cum[sid]
+        phase = self.timeline.phase_index(times)
+        first = 0
+        if t_now is not None and t_now > t0:
+            first = int(np.searchsorted(times, t_now + 1e-9, side="left"))
+        pat = self.pattern(sid, phase, first)
+        p0 = int(phase[0])
+        flat = pat.rel_flat + e.start[p0]  # each row's index in the edge table
+        normals = e.normals.take(flat, axis=0)
+        f = WindowFrame(
+            sampling_id=sid,
+            data=d,
+            table=table,
+            times=_readonly(times),
+            phase=_readonly(phase),
+            pattern=pat,
+            row_polygon=_readonly(pat.rel_polygon + p0),
+            layouts={},
+            normals=_readonly(normals),
+            offsets=_readonly(e.offsets.take(flat)),
+            table_rows=None if table is None else table.edge_row[flat] + pat.row_sample,
+            # row r: [a_x Pzs_k0, a_y Pzs_k0, a_x Pzs_k1, ...] against state.ravel()
+            h_state=_readonly(
+                (d.pred.Pzs[pat.row_sample][:, :, None] * normals[:, None, :]).reshape(-1, 6)
+            ),
+            q_ref=_readonly(self._centres_T.take(phase, axis=1) @ self._qt[sid][1]),
+        )
+        if len(self._frames) >= self.max_patterns:
+            del self._frames[next(iter(self._frames))]
+        self._frames[(t0, t_now)] = f
+        return f
+
+    def pattern(self, sampling_id: int, phase: np.ndarray, first: int) -> RowPattern:
+        """The :class:`walkqp.mpc.structure.RowPattern` of a window (cached).
+
+        Keyed by the sampling id, ``first``, the phases relative to the first
+        one and the signatures (edge counts, kinds) of the phases met.
+        """
+        p0 = phase[0]
+        sig = self.edges.signature[p0 : phase[-1] + 1]
+        key = (sampling_id, first, (phase - p0).tobytes(), sig.tobytes())
+        pat = self._patterns.get(key)
+        if pat is None:
+            if len(self._patterns) >= self.max_patterns:
+                del self._patterns[next(iter(self._patterns))]
+            pat = self._patterns[key] = RowPattern.build(phase, first, self.edges)
+        return pat
 
     def zmp_reference(self, times: np.ndarray) -> np.ndarray:
         """Centre of the support polygon at each time (the S_ref of eq. 11)."""
-        return self._centres[self.timeline.phase_index(times)]
+        return self.edges.centres[self.timeline.phase_index(times)]
