@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from test_runner import bench_args, tiny_scenario
 
-from walkqp.bench.buildtime import time_builds
+from walkqp.bench.buildtime import build_path, time_builds
 from walkqp.bench.replay import _pinned_parent, round_order
 from walkqp.cli import main
 from walkqp.report.spread import fastest, ratio
@@ -31,8 +31,11 @@ def test_rebuild_gives_back_every_window_exactly(rollouts, name):
 def test_time_builds_times_each_asked_window(rollouts):
     ro = rollouts("variable")
     t = time_builds(ro, [0, 5, 7, 10_000], repeats=2)
-    assert sorted(t) == [0, 5, 7]  # a window the rollout does not have is not timed
-    assert all(np.isfinite(v) and v > 0 for v in t.values())
+    assert set(t) == {"dense", "structured"}
+    for path in t.values():
+        assert sorted(path) == [0, 5, 7]  # a window the rollout does not have is not timed
+        assert all(np.isfinite(v) and v > 0 for v in path.values())
+    assert build_path("walkqp") == "structured" and build_path("quadprog") == "dense"
     # every sequence the run uses is precomputed before the first timed build
     seen = {w.qp.sampling_id for w in ro.windows}
     assert seen <= set(ro.builder._data)
@@ -74,6 +77,9 @@ def test_timed_backends_run_in_rounds_and_rows_carry_the_step(tmp_path):
     assert (wq.groupby(["variant", "window"]).size() == 3).all()  # one row per round
     assert set(df[df["backend"] == "quadprog"]["round"]) == {0}  # untimed: once
     assert (df["window_build_s"] > 0).all()
+    # the home-grown solver's structured build and the dense one are timed per window
+    by = df.groupby(["backend", "round"])["window_build_s"].median()
+    assert by.loc[("walkqp", 0)] != by.loc[("quadprog", 0)]
     assert np.allclose(df["step_s"], df["window_build_s"] + df["time_median_s"])
     s = pd.read_csv(out / "tiny" / "summary.csv").set_index(["backend", "variant"])
     assert s.loc[("walkqp", "guess"), "rounds"] == 3 and s.loc[("quadprog", "cold"), "rounds"] == 1

@@ -238,8 +238,7 @@ def test_window_with_structure_pickles_and_keeps_its_matrices(rollouts):
 
 
 def test_isolated_worker_gets_the_dense_window_without_its_structure(rollouts):
-    from walkqp.backends import isolation
-    from walkqp.backends import make_adapter
+    from walkqp.backends import isolation, make_adapter
     from walkqp.backends.isolation import IsolatedAdapter
 
     wins = [w.qp for w in rollouts("nominal").windows[:3]]

@@ -41,6 +41,7 @@ from walkqp.mpc.closedloop import quadprog_solver
 from walkqp.mpc.qp import WindowQP
 from walkqp.solver import solve_active_set, solve_equality, solve_working_set
 from walkqp.solver.hotstart import feasible_point, guess_active_set
+from walkqp.solver.sampled import SampledRows
 
 VARIANTS = ("cold", "guess", "oracle", "floor")
 _PROFILES = {
@@ -67,6 +68,8 @@ class HomegrownAdapter:
         opts = dict(_PROFILES.get(settings_profile, {}))
         opts.update(settings or {})
         self.max_iter = int(opts.pop("max_iter", 1000))
+        #: read the constraints through qp.structure (G = E Pzu) instead of the dense G
+        self.structured = bool(opts.pop("structured", True))
         self.time_limit = opts.pop("time_limit", None)
         self.options = opts
         self._feas_tol = float(opts.get("feas_tol", 1e-9))
@@ -75,6 +78,20 @@ class HomegrownAdapter:
 
     def reset(self) -> None:
         self._oracle.clear()
+
+    def _constraints(self, qp: WindowQP) -> Any:
+        """G as the method reads it: :class:`SampledRows` over ``qp.structure``, or the dense G.
+
+        The structured operator gives the same products and rows as the dense
+        G (the same iterates), but ``G x`` is two triangular products
+        ``Pzu [U^x, U^y]`` and a gather by the normals, and only the working
+        rows are ever formed: the window's dense G is never read, so a window
+        built with ``lazy_G`` never builds it.
+        """
+        st = qp.structure
+        if not self.structured or st is None:
+            return qp.G
+        return SampledRows(st.Pzu, st.row_sample, st.normals)
 
     def _oracle_set(self, qp: WindowQP) -> np.ndarray:
         key = id(qp)
@@ -91,7 +108,7 @@ class HomegrownAdapter:
         act = self._oracle_set(qp)
         Hinv = qp.precomputed.Hinv
         t0 = time.perf_counter_ns()
-        sol = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, act, Hinv)
+        sol = solve_equality(qp.q, self._constraints(qp), qp.h, qp.A, qp.b, act, Hinv)
         if sol is None:
             t1 = time.perf_counter_ns()
             return SolveOutcome.failure(
@@ -138,17 +155,18 @@ class HomegrownAdapter:
         kept = rows
         # the first subproblem on the guess: when it is optimal the feasible point
         # (III-D) would change nothing (see :func:`solve_working_set`) and is not built
+        G = self._constraints(qp)
         res = solve_working_set(
-            qp.q, qp.G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=qp.precomputed.Hinv,
+            qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=qp.precomputed.Hinv,
             feas_tol=self._feas_tol, dual_tol=self._dual_tol,
         )  # fmt: skip
         if res is None:
             x0, kept = feasible_point(qp, rows, geo)
-            res = self._run(qp, x0, kept)
+            res = self._run(qp, x0, kept, G)
         if res.status == "infeasible_start" and len(kept):
             note = "fallback: the guessed initial point was infeasible, cold start"
             x0, kept = feasible_point(qp, np.zeros(0, dtype=int), geo)
-            res = self._run(qp, x0, kept)
+            res = self._run(qp, x0, kept, G)
         t1 = time.perf_counter_ns()
         if self.variant == "guess" and prev_ws is None:
             note = note or "no previous working set: cold start"
@@ -174,10 +192,10 @@ class HomegrownAdapter:
             reason=note,
         )
 
-    def _run(self, qp: WindowQP, x0: np.ndarray, kept: np.ndarray):
+    def _run(self, qp: WindowQP, x0: np.ndarray, kept: np.ndarray, G: Any):
         """The primal active-set solve from ``x0`` and ``kept``, with the precomputed factors."""
         return solve_active_set(
-            None, qp.q, qp.G, qp.h, qp.A, qp.b, x0=x0, working_set=kept, chol=qp.chol,
+            None, qp.q, G, qp.h, qp.A, qp.b, x0=x0, working_set=kept, chol=qp.chol,
             chol_inv=qp.precomputed.chol_inv, max_iter=self.max_iter, time_limit=self.time_limit, **self.options,
         )  # fmt: skip
 

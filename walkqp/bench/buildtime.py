@@ -10,7 +10,11 @@ sequence (variable sampling) never falls in a timed window: an on-line
 controller precomputes them off line (Section III-E).
 
 Which build a backend needs is its *path*: every dense backend consumes the
-full ``(P, q, G, h)`` of eq. (12)-(13) (``"dense"``).
+full ``(P, q, G, h)`` of eq. (12)-(13) (``"dense"``: G gathered from the
+per-sequence row table); the home-grown solver reads its constraints through
+``qp.structure`` (``G = E Pzu``, :class:`walkqp.solver.sampled.SampledRows`)
+and needs q, h and the structure only (``"structured"``: the same build with
+G deferred, and never built).
 """
 
 from __future__ import annotations
@@ -24,7 +28,8 @@ import numpy as np
 from walkqp.mpc.closedloop import Rollout
 
 #: the build path of each backend; every backend not listed takes the dense window
-BUILD_PATH: dict[str, str] = {}
+BUILD_PATH: dict[str, str] = {"walkqp": "structured"}
+PATHS = ("dense", "structured")
 
 
 def build_path(backend: str) -> str:
@@ -32,8 +37,13 @@ def build_path(backend: str) -> str:
     return BUILD_PATH.get(backend, "dense")
 
 
-def time_builds(ro: Rollout, indices: Iterable[int], repeats: int = 5) -> dict[int, float]:
-    """Median build time (s) of each recorded window ``index`` of ``ro`` (dense path).
+def time_builds(
+    ro: Rollout, indices: Iterable[int], repeats: int = 5
+) -> dict[str, dict[int, float]]:
+    """Median build time (s) per path and recorded window ``index`` of ``ro``.
+
+    Returns ``{path: {index: seconds}}`` for the paths of :data:`PATHS`; the
+    two builds of a window are timed alternately, side by side.
 
     Parameters
     ----------
@@ -44,7 +54,7 @@ def time_builds(ro: Rollout, indices: Iterable[int], repeats: int = 5) -> dict[i
     by_index = {w.qp.index: w.qp for w in ro.windows if w.qp is not None}
     builder = ro.builder
     builder.precompute_all()
-    out: dict[int, float] = {}
+    out: dict[str, dict[int, float]] = {p: {} for p in PATHS}
     perf = time.perf_counter_ns
     enabled = gc.isenabled()
     gc.disable()
@@ -54,12 +64,17 @@ def time_builds(ro: Rollout, indices: Iterable[int], repeats: int = 5) -> dict[i
             if qp is None:
                 continue
             builder.rebuild(qp)  # untimed: the caches of this window
-            ts = []
+            ts: dict[str, list[int]] = {p: [] for p in PATHS}
             for _ in range(max(1, repeats)):
                 t0 = perf()
-                builder.rebuild(qp)
-                ts.append(perf() - t0)
-            out[i] = float(np.median(ts)) * 1e-9
+                builder.rebuild(qp, lazy_G=False)
+                t1 = perf()
+                builder.rebuild(qp, lazy_G=True)
+                t2 = perf()
+                ts["dense"].append(t1 - t0)
+                ts["structured"].append(t2 - t1)
+            for p in PATHS:
+                out[p][i] = float(np.median(ts[p])) * 1e-9
     finally:
         if enabled:
             gc.enable()

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from walkqp.bench.buildtime import time_builds
+from walkqp.bench.buildtime import build_path, time_builds
 from walkqp.bench.journal import Journal
 from walkqp.bench.plan import Combination, RunConfig
 from walkqp.bench.progress import _progress
@@ -108,7 +108,9 @@ def replay(
     before = _window_before(ro, records[0].qp.index) if records else None
     indices = [w.qp.index for w in records]
 
-    def run(group: list[Combination], round_: int, build: dict[int, float], cpus: Any) -> None:
+    def run(
+        group: list[Combination], round_: int, build: dict[str, dict[int, float]], cpus: Any
+    ) -> None:
         chains: list[_Chain] = []
         try:
             for combo in group:
@@ -185,12 +187,13 @@ class _Chain:
         add: Callable[[dict[str, Any]], None],
         skip: Callable[[], None],
         round_: int = 0,
-        build: dict[int, float] | None = None,
+        build: dict[str, dict[int, float]] | None = None,
         cpus: set[int] | None = None,
     ) -> None:
         self.combo, self.cfg, self.sc_name = combo, cfg, sc_name
         self.done, self.add, self.skip = done, add, skip
-        self.round, self.build = round_, build or {}
+        self.round = round_
+        self.build = (build or {}).get(build_path(combo.backend), {})
         self.runner = open_adapter(combo, cfg, cpus)
         self.runner.reset()
         self.prev: Any = None

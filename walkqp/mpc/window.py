@@ -298,6 +298,7 @@ class WindowBuilder:
         t_now: float | None = None,
         fixed: np.ndarray | None = None,
         name: str = "",
+        lazy_G: bool | None = None,
     ) -> WindowQP:
         """The QP of the window whose grid starts at ``t0`` from ``state`` (3, 2).
 
@@ -319,6 +320,8 @@ class WindowBuilder:
             before it are in the past and are left out.
         fixed : (j, 2) jerks already applied since t0 (``fast``, eq. 16c): one
             equality row per axis and sub-interval.
+        lazy_G : build G on its first read (default: the builder's ``lazy_G``);
+            a structured solver that reads only ``qp.structure`` never pays for it.
         """
         f = self._frames.get((t0, t_now))
         if f is None:
@@ -332,7 +335,7 @@ class WindowBuilder:
             make_G = partial(f.table.rows.take, f.table_rows, 0)
         else:
             make_G = partial(dense_rows, f.normals, pred.Pzu, row_sample)
-        G = Deferred(make_G) if self.lazy_G else make_G()
+        G = Deferred(make_G) if (self.lazy_G if lazy_G is None else lazy_G) else make_G()
         # h_r = b_r - a_r . (Pzs_k [x_hat, y_hat]) as one product with the state's 6 entries
         h = f.offsets - f.h_state @ state.reshape(6)
         # gradient (12), both axes at once as rows: [q^x; q^y] = x_hat' Qs' + S_ref' Qr'
@@ -371,7 +374,7 @@ class WindowBuilder:
             ),
         )
 
-    def rebuild(self, qp: WindowQP) -> WindowQP:
+    def rebuild(self, qp: WindowQP, lazy_G: bool | None = None) -> WindowQP:
         """The window ``qp`` built again from its own state: the update a controller runs each period.
 
         The grid start is ``t0 = t_1 - T_1`` of the layout; a window with fixed
@@ -383,11 +386,13 @@ class WindowBuilder:
         n = lay.n_fixed
         if n and qp.b is not None:
             fixed = np.column_stack([qp.b[:n], qp.b[n : 2 * n]])
-            return self.build(t0, qp.state, index=qp.index, t_now=qp.t, fixed=fixed, name=qp.name)
+            return self.build(
+                t0, qp.state, index=qp.index, t_now=qp.t, fixed=fixed, name=qp.name, lazy_G=lazy_G
+            )
         # as the rollout calls it: fast sampling always passes t_now (= t0 at a
         # regular instant), the others never
         t_now = qp.t if self.scheme.substeps > 1 else None
-        return self.build(t0, qp.state, index=qp.index, t_now=t_now, name=qp.name)
+        return self.build(t0, qp.state, index=qp.index, t_now=t_now, name=qp.name, lazy_G=lazy_G)
 
     def fixed_rows(self, N: int, n_fixed: int) -> np.ndarray:
         """A of the equality rows (16c) fixing the first ``n_fixed`` jerks per axis.

@@ -53,6 +53,7 @@ from walkqp.solver.linalg import (
 )
 from walkqp.solver.phase1 import find_feasible_point
 from walkqp.solver.result import ActiveSetResult, _result
+from walkqp.solver.sampled import SampledRows
 
 
 def solve_active_set(
@@ -143,7 +144,7 @@ def solve_active_set(
     n = q.shape[0]
     if n == 0:
         raise ValueError("the problem has no variables")
-    if G is not None:
+    if G is not None and not isinstance(G, SampledRows):
         G = np.asarray(G, dtype=float)
     if G is None or G.size == 0:
         G = np.empty((0, n))
