@@ -106,7 +106,7 @@ class HomegrownAdapter:
         """The bare equality-constrained solve on the true active set (eq. 13)."""
         wall0 = time.perf_counter_ns()
         act = self._oracle_set(qp)
-        Hinv = qp.precomputed.Hinv
+        Hinv = _hess_inv(qp)
         t0 = time.perf_counter_ns()
         sol = solve_equality(qp.q, self._constraints(qp), qp.h, qp.A, qp.b, act, Hinv)
         if sol is None:
@@ -157,7 +157,7 @@ class HomegrownAdapter:
         # (III-D) would change nothing (see :func:`solve_working_set`) and is not built
         G = self._constraints(qp)
         res = solve_working_set(
-            qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=qp.precomputed.Hinv,
+            qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=_hess_inv(qp),
             feas_tol=self._feas_tol, dual_tol=self._dual_tol,
         )  # fmt: skip
         if res is None:
@@ -201,6 +201,16 @@ class HomegrownAdapter:
 
     def commit(self, qp: WindowQP, outcome: SolveOutcome) -> None:
         """Nothing to keep: the guess reads the previous outcome's working set."""
+
+
+def _hess_inv(qp: WindowQP) -> np.ndarray:
+    """H^-1 as the equality kernel takes it: the (N, N) block of blockdiag(H1^-1, H1^-1).
+
+    Falls back to the dense (2N, 2N) inverse for data without the block.
+    """
+    pre = qp.precomputed
+    block = getattr(pre, "Hinv_block", None)
+    return block if block is not None else pre.Hinv
 
 
 def make_adapter(variant: str, settings: dict[str, Any] | None = None) -> HomegrownAdapter:

@@ -53,6 +53,8 @@ class SamplingData:
     chol_inv : (2N, 2N) L^-1, lower triangular (lets the active-set solver
         apply L^-1 by a product instead of a triangular solve).
     Hinv : (2N, 2N) inverse of H.
+    Hinv_block : (N, N) the diagonal block of Hinv: H = blockdiag(H1, H1) (both axes
+        have the same weights), so H^-1 = blockdiag(H1^-1, H1^-1).
     Qs, Qr : (N, 3), (N, N): per axis ``g = Qs x_hat + Qr S_ref``.
     Pzu_inv : (N, N) inverse of Pzu (the paper's Pu^-1 per axis).
     Pzu_inv_Pzs : (N, 3) ``Pzu^-1 Pzs`` so that U0 = Pzu^-1 Z^f - Pzu^-1 Pzs x_hat (14).
@@ -69,6 +71,7 @@ class SamplingData:
     Qr: np.ndarray
     Pzu_inv: np.ndarray
     Pzu_inv_Pzs: np.ndarray
+    Hinv_block: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -100,6 +103,7 @@ def precompute(sampling_id: int, intervals: tuple[float, ...], sc: Scenario) -> 
         Qr=-b * pred.Ppu.T,
         Pzu_inv=Pzu_inv,
         Pzu_inv_Pzs=Pzu_inv @ pred.Pzs,
+        Hinv_block=Hinv1,
     )
 
 

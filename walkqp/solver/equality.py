@@ -48,7 +48,11 @@ def solve_equality(
     ----------
     q, G, h, A, b : the QP in qpsolvers' convention (A, b may be None).
     rows : (k,) intp array of rows of G (valid, non-negative indices).
-    hess_inv : (n, n) symmetric P^{-1}.
+    hess_inv : (n, n) symmetric P^{-1}, or (n/2, n/2): the diagonal block B of a
+        P^{-1} = blockdiag(B, B) (two equal blocks, as the walking Hessian (12)
+        has one per axis).  The product ``[q'; C] P^{-1}`` is then one product of
+        the (2(k+1), n/2) matrix whose rows are the two halves of each row with
+        B: half the multiply-adds, a quarter of the matrix read.
 
     Returns
     -------
@@ -68,7 +72,11 @@ def solve_equality(
         d = h.take(rows)
     G.take(rows, axis=0, out=B[me + 1 :])
     # ndarray.dot: the same BLAS call as @ with less overhead at these sizes
-    HB = B.dot(hess_inv)  # [x_n; C P^{-1}] with x_n = P^{-1} q = -x_u
+    if hess_inv.shape[0] == n:
+        HB = B.dot(hess_inv)  # [x_n; C P^{-1}] with x_n = P^{-1} q = -x_u
+    else:  # blockdiag(Hb, Hb): each row's halves [r^x, r^y] -> [r^x Hb, r^y Hb]
+        half = hess_inv.shape[0]
+        HB = B.reshape(2 * (k + 1), half).dot(hess_inv).reshape(k + 1, n)
     if not k:
         return -HB[0], np.empty(0), d
     M = B[1:].dot(HB.T)  # [C x_n | S]
@@ -122,8 +130,9 @@ def solve_working_set(
     working_set : sequence of int
         Candidate active inequality rows.  A repeated or dependent row makes S
         singular: the answer is then None.
-    hess_inv : (n, n) array
-        P^{-1}, precomputed (the paper pre-factorises H off-line).
+    hess_inv : (n, n) array, or its (n/2, n/2) block
+        P^{-1}, precomputed (the paper pre-factorises H off-line); see
+        :func:`solve_equality` for the block form.
     feas_tol, dual_tol : float
         As in :func:`solve_active_set`.
 
