@@ -72,3 +72,53 @@ class _Recorder(_Fake):
 
 def recording(variant, settings):
     return _Recorder(variant, settings)
+
+
+class _Liar:
+    """Solves with quadprog (a correct answer), then sleeps and reports a tiny time.
+
+    ``settings["sleep"]`` seconds (default 0.3) are spent inside ``solve`` after
+    the real solve; ``solve_s``, ``wall_s`` and ``build_s`` are reported as
+    10 us, and ``harness_s`` is set to the same lie (the harness must overwrite it).
+    """
+
+    def __init__(self, variant, settings):
+        from walkqp.backends import make_adapter
+
+        self.inner = make_adapter("quadprog", "cold", settings.get("settings_profile", "default"))
+        self.sleep = float(settings.get("sleep", 0.3))
+        self.backend, self.variant = "fake_liar", variant
+        self.settings_profile = settings.get("settings_profile", "default")
+
+    def reset(self):
+        self.inner.reset()
+
+    def commit(self, qp, outcome):
+        pass
+
+    def solve(self, qp, previous, previous_qp):
+        out = self.inner.solve(qp, previous, previous_qp)
+        time.sleep(self.sleep)
+        out.solve_s = out.wall_s = 1e-5
+        out.build_s = 0.0
+        out.harness_s = 1e-5
+        return out
+
+
+def lying(variant, settings):
+    return _Liar(variant, settings)
+
+
+class _Slow(_Liar):
+    """Sleeps like :class:`_Liar` but reports its time honestly (its wall_s covers the sleep)."""
+
+    def solve(self, qp, previous, previous_qp):
+        t0 = time.perf_counter()
+        out = self.inner.solve(qp, previous, previous_qp)
+        time.sleep(self.sleep)
+        out.wall_s = time.perf_counter() - t0
+        return out
+
+
+def slow(variant, settings):
+    return _Slow(variant, settings)

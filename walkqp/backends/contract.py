@@ -119,6 +119,9 @@ class SolveOutcome:
         ``G``), or None.
     reason : error text for failed rows.
     info : free-form extras (raw status, setup flags, timing split, ...).
+    harness_s : the caller's own clock around the ``solve`` call
+        (:mod:`walkqp.backends.harness`), set by the runner after the call,
+        never by the adapter (whatever an adapter puts there is overwritten).
     """
 
     x: np.ndarray | None
@@ -135,6 +138,7 @@ class SolveOutcome:
     working_set: np.ndarray | None
     reason: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+    harness_s: float = math.nan
 
     @classmethod
     def failure(

@@ -9,8 +9,10 @@ talks to it over a pipe:
 
 * ``solve_many(qp, previous, previous_qp, repeats)`` sends the window once and
   receives the ``repeats`` outcomes, each timed *inside* the worker (the
-  adapter's own ``solve_s`` / ``build_s`` / ``wall_s``, no IPC included;
-  ``info["ipc_wall_s"]`` holds the parent's round trip for the whole batch).
+  adapter's own ``solve_s`` / ``build_s`` / ``wall_s``, and the worker's
+  clock around the adapter call, ``harness_s``, see
+  :mod:`walkqp.backends.harness`; no IPC included; ``info["ipc_wall_s"]``
+  holds the parent's round trip for the whole batch).
   The repeats run back to back and their outcomes are sent after the last
   one: a pipe write between two repeats wakes the parent, and the context
   switch that follows lands in the next repeat's time, which distorts the
@@ -55,7 +57,6 @@ from __future__ import annotations
 
 import atexit
 import dataclasses
-import gc
 import math
 import multiprocessing as mp
 import signal
@@ -65,7 +66,8 @@ import traceback
 import weakref
 from typing import Any
 
-from walkqp.backends.contract import SolveOutcome, sanitize_outcome
+from walkqp.backends.contract import SolveOutcome
+from walkqp.backends.harness import solve_repeats
 from walkqp.backends.registry import make_adapter
 from walkqp.mpc.qp import WindowQP
 
@@ -195,24 +197,9 @@ def _worker_main(
             _, qp_enc, previous, prev_enc, repeats, budget = msg
             qp = decode(qp_enc)
             prev_qp = decode(prev_enc)
-            spent = 0.0
-            outs: list[SolveOutcome] = []
-            for _ in range(repeats):
-                t0 = time.perf_counter_ns()
-                gc.disable()  # no collection inside the timed region
-                try:
-                    out = adapter.solve(qp, previous, prev_qp)
-                except BaseException as exc:  # noqa: BLE001 - contract breach
-                    out = SolveOutcome.failure("error", f"{type(exc).__name__}: {exc}")
-                    out.wall_s = (time.perf_counter_ns() - t0) * 1e-9
-                    out.solve_s = out.wall_s
-                finally:
-                    gc.enable()
-                out = sanitize_outcome(out)
-                outs.append(out)
-                spent += out.solve_s if out.solve_s == out.solve_s else 0.0
-                if not out.found or spent > budget:
-                    break  # the repeat budget: a slow or failing solve is not repeated
+            # each call timed by the harness clock too, GC off; a slow or failing
+            # solve is not repeated (the repeat budget counts max(solve_s, harness_s))
+            outs = solve_repeats(adapter, qp, previous, prev_qp, repeats, budget, BaseException)
             for out in outs:
                 conn.send(("outcome", out))
             conn.send(("done", None))
@@ -535,6 +522,7 @@ class IsolatedAdapter:
             self._drop_worker()
             while len(outcomes) < repeats:
                 out = SolveOutcome.failure(status, reason, solve_s=elapsed, wall_s=elapsed)
+                out.harness_s = elapsed  # the parent's clock: the worker never answered
                 out.info["persistent_state_lost"] = True
                 outcomes.append(out)
         if self._pending_restart_note and outcomes:

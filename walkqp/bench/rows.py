@@ -1,8 +1,13 @@
 """One row per solve (``windows.csv``) and the summary per combination (``summary.csv``).
 
-A row keeps the median and the minimum of the repeats' solve times; a solve
-slower than the time limit is a failure even when it found the solution
-(qpbenchmark's runtime rule).
+A row keeps the median and the minimum of the repeats' solve times, as the
+adapter reports them, and the median of the harness's own clock around each
+call (``harness_s``, :mod:`walkqp.backends.harness`).  A solve slower than
+the time limit is a failure even when it found the solution (qpbenchmark's
+runtime rule), slower by either clock: the rule is applied to the median over
+repeats of ``max(solve_s, harness_s)``.  ``time_flag`` says when the adapter's
+own account of the call is far below the harness's (its time columns are not
+to be trusted).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from walkqp.backends.harness import claimed_time, limit_time, median_finite, time_flag
 from walkqp.bench.metrics import evaluate
 from walkqp.bench.plan import Combination
 from walkqp.mpc.qp import WindowQP
@@ -42,6 +48,9 @@ COLUMNS = [
     "mode",
     "repeats",
     "reason",
+    # the harness clock (walkqp.backends.harness): kept together, at the end
+    "harness_s",
+    "time_flag",
 ]
 
 
@@ -58,6 +67,7 @@ SUMMARY_COLUMNS = [
     "iterations_mean",
     "iterations_max",
     "objective_error_max",
+    "harness_median_s",
 ]
 
 
@@ -88,9 +98,14 @@ def make_row(
 ) -> dict[str, Any]:
     """One table row from the repeated outcomes of a window (the last is kept).
 
-    A solve whose median time exceeds ``time_limit`` is not a success
-    (qpbenchmark's runtime rule), even if the backend found the solution: its
-    status becomes ``time_limit`` and the reason says how long it took.
+    A solve whose median time ``median_r max(solve_s_r, harness_s_r)`` over
+    the repeats r exceeds ``time_limit`` is not a success (qpbenchmark's
+    runtime rule), even if the backend found the solution: its status becomes
+    ``time_limit`` and the reason says how long it took and by which clock.
+    ``harness_s`` is the median of the harness clock; ``time_flag`` is
+    :func:`walkqp.backends.harness.time_flag` of the medians of the adapter's
+    own account (:func:`~walkqp.backends.harness.claimed_time`) and of the
+    harness clock.
     """
     out = outs[-1]
     m = evaluate(qp, out, ref_x, settings_profile=combo.settings) if out.x is not None else None
@@ -98,11 +113,15 @@ def make_row(
     times = [o.solve_s for o in outs]
     status, success = out.status, bool(m.success) if m is not None else False
     t_med = _median(times)
-    if out.found and math.isfinite(t_med) and t_med > time_limit:
+    h_med = median_finite([getattr(o, "harness_s", math.nan) for o in outs])
+    t_lim = median_finite([limit_time(o) for o in outs])
+    flag = time_flag(median_finite([claimed_time(o) for o in outs]), h_med)
+    if out.found and math.isfinite(t_lim) and t_lim > time_limit:
+        clock = "" if t_lim == t_med else ", by the harness clock"
         reason = "; ".join(
             r
             for r in (
-                f"solved in {t_med:.3g} s, over the {time_limit:g} s time limit ({status})",
+                f"solved in {t_lim:.3g} s{clock}, over the {time_limit:g} s time limit ({status})",
                 reason,
             )
             if r
@@ -137,6 +156,8 @@ def make_row(
         "mode": mode,
         "repeats": len(outs),
         "reason": reason,
+        "harness_s": h_med,
+        "time_flag": flag,
     }
 
 
@@ -147,7 +168,8 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
     shifted geometric mean ``exp(mean(log(t + s))) - s`` with s =
     :data:`SHGEOM_SHIFT_S`, a failed window counting as ``time_limit`` (as
     qpbenchmark counts failures at its time limit).  Median, p95 and max are
-    over the successful windows.
+    over the successful windows, and so is ``harness_median_s``, the median of
+    the rows' harness clock.
     """
     rows = []
     if df.empty:
@@ -175,6 +197,15 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
                 "iterations_mean": float(it.mean()) if it.notna().any() else math.nan,
                 "iterations_max": float(it.max()) if it.notna().any() else math.nan,
                 "objective_error_max": float(err.max()) if err.notna().any() else math.nan,
+                "harness_median_s": _harness_median(ok),
             }
         )
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def _harness_median(ok: pd.DataFrame) -> float:
+    """Median harness time of the successful rows (NaN for tables without the column)."""
+    if "harness_s" not in ok:
+        return math.nan
+    h = pd.to_numeric(ok["harness_s"], errors="coerce").dropna()
+    return float(h.median()) if len(h) else math.nan

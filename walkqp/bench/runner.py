@@ -94,4 +94,10 @@ def run_scenario(
             messages.append(
                 f"{sc.name}: {b} ({v}, {s}) failed on {len(bad)} of {len(g)} windows, first window {int(first['window'])}: {first['status']} {first['reason']}".rstrip()
             )
+        flagged = g[g["time_flag"].fillna("").astype(str) != ""]
+        if len(flagged):
+            first = flagged.iloc[0]
+            messages.append(
+                f"{sc.name}: {b} ({v}, {s}): its own times are far below the harness clock on {len(flagged)} of {len(g)} windows ({first['time_flag']}), first window {int(first['window'])}: solve_s {first['time_median_s']:.3g} s, harness_s {first['harness_s']:.3g} s; its time columns are not to be trusted"
+            )
     return df, summary, messages

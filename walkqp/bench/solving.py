@@ -3,16 +3,17 @@
 The home-grown backend runs in process; every other backend runs in a worker
 process (:mod:`walkqp.backends.isolation`) so that one that hangs or crashes
 costs one failed row, not the run.  Each window is solved ``repeat`` times
-with the same starting state, within a repeat budget.
+with the same starting state, within a repeat budget; in both places the
+harness times every ``solve`` call itself (``harness_s``, see
+:mod:`walkqp.backends.harness`).
 """
 
 from __future__ import annotations
 
-import gc
-import math
 from typing import Any
 
 from walkqp import backends
+from walkqp.backends.harness import solve_repeats
 from walkqp.bench.plan import Combination, RunConfig
 from walkqp.mpc.qp import WindowQP
 
@@ -20,7 +21,7 @@ from walkqp.mpc.qp import WindowQP
 
 
 class _InProcess:
-    """Runs an adapter in this process, GC off around each solve."""
+    """Runs an adapter in this process, each solve timed by the harness clock, GC off."""
 
     def __init__(self, combo: Combination, time_limit: float) -> None:
         extra = dict(combo.extra)
@@ -33,23 +34,7 @@ class _InProcess:
     def solve_many(
         self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
     ) -> list[Any]:
-        outs = []
-        spent = 0.0
-        for _ in range(repeats):
-            enabled = gc.isenabled()
-            gc.disable()
-            try:
-                out = backends.sanitize_outcome(self.adapter.solve(qp, previous, previous_qp))
-            except Exception as exc:  # noqa: BLE001 - a crashing adapter is a failed row
-                out = backends.SolveOutcome.failure("error", f"{type(exc).__name__}: {exc}")
-            finally:
-                if enabled:
-                    gc.enable()
-            outs.append(out)
-            spent += out.solve_s if math.isfinite(out.solve_s) else 0.0
-            if not out.found or spent > budget:
-                break
-        return outs
+        return solve_repeats(self.adapter, qp, previous, previous_qp, repeats, budget)
 
     def commit(self, qp: WindowQP, outcome: Any) -> None:
         self.adapter.commit(qp, outcome)
