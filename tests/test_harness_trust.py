@@ -16,8 +16,10 @@ import pytest
 from walkqp.backends.contract import SolveOutcome
 from walkqp.backends.harness import (
     FLAG_BELOW_HARNESS,
+    busy_time,
     claimed_time,
     limit_time,
+    run_queue_wait_ns,
     solve_repeats,
     time_flag,
     timed_solve,
@@ -88,6 +90,23 @@ def test_the_flag_rule_separates_lies_from_honest_overhead():
     assert time_flag(0.0, math.nan) == ""
 
 
+def test_time_spent_waiting_for_a_cpu_is_not_held_against_the_adapter():
+    # an honest 0.5 ms call preempted for 5.5 ms between the two clocks
+    honest = outcome(0.5e-3, 0.5e-3)
+    honest.harness_s, honest.info["harness_wait_s"] = 6e-3, 5.5e-3
+    assert busy_time(honest) == pytest.approx(0.5e-3)
+    assert time_flag(claimed_time(honest), busy_time(honest)) == ""
+    # the same harness time without any wait: 5.5 ms the adapter does not account for
+    liar = outcome(0.5e-3, 0.5e-3)
+    liar.harness_s = 6e-3
+    liar.info["harness_wait_s"] = 0.0
+    assert time_flag(claimed_time(liar), busy_time(liar)) == FLAG_BELOW_HARNESS
+    # the kernel's counter, where there is one, never runs backwards
+    a = run_queue_wait_ns()
+    b = run_queue_wait_ns()
+    assert a is None or (isinstance(a, int) and b >= a)
+
+
 def test_limit_time_is_the_slower_clock():
     out = outcome(1e-5, 1e-5)
     out.harness_s = 0.3
@@ -154,7 +173,9 @@ def test_a_lying_adapter_fails_the_time_limit_and_is_flagged(tmp_path, monkeypat
     by = {b: g for b, g in df.groupby("backend")}
     liar, slow, honest = by["fake_liar"], by["fake_slow"], by["quadprog"]
     assert len(liar) == 2 and set(liar["status"]) == {"time_limit"} and not liar["success"].any()
-    assert (liar["found"]).all() and (liar["objective_error"] < 1e-9).all()  # right answer, too late
+    assert (
+        (liar["found"]).all() and (liar["objective_error"] < 1e-9).all()
+    )  # right answer, too late
     assert (liar["time_median_s"] == 1e-5).all() and (liar["harness_s"] >= 0.3).all()
     assert set(liar["time_flag"]) == {FLAG_BELOW_HARNESS}
     assert liar["reason"].str.contains("by the harness clock").all()
@@ -170,3 +191,281 @@ def test_a_lying_adapter_fails_the_time_limit_and_is_flagged(tmp_path, monkeypat
     err = capsys.readouterr().err
     assert "fake_liar" in err and "far below the harness clock on 2 of 2 windows" in err
     assert "fake_slow (cold, high_accuracy): its own times" not in err
+
+
+# ------------------------------------------------------------------ refused before anything runs
+
+
+def assert_refused(code: int, capsys, out: Path, *words: str) -> str:
+    """Exit 2, every word in the message, and nothing written."""
+    err = capsys.readouterr().err
+    assert code == 2, err
+    for w in words:
+        assert w in err, (w, err)
+    assert not out.exists(), f"{out} was written"
+    return err
+
+
+def test_a_callable_whose_module_does_not_exist_is_refused(tmp_path, capsys):
+    sset = solver_set(
+        tmp_path,
+        QUADPROG + '[[solver]]\nbackend = "mine"\ncallable = "no_such_module_x:make"\n',
+    )
+    out = tmp_path / "res"
+    code = main(run_args(tiny_scenario(tmp_path), sset, out))
+    assert_refused(code, capsys, out, str(sset), "solver[1].callable", "no_such_module_x")
+
+
+@pytest.mark.parametrize(
+    ("spec", "why"),
+    [("os:no_such_function", "has no attribute"), ("os:sep", "is not callable")],
+)
+def test_a_callable_that_is_missing_or_not_callable_is_refused(tmp_path, capsys, spec, why):
+    sset = solver_set(tmp_path, f'[[solver]]\nbackend = "mine"\ncallable = "{spec}"\n')
+    out = tmp_path / "res"
+    code = main(run_args(tiny_scenario(tmp_path), sset, out))
+    assert_refused(code, capsys, out, "solver[0].callable", why)
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        QUADPROG + '[[solver]]\nbackend = "quadprog"\nvariants = ["hot", "cold"]\n',
+        '[[solver]]\nbackend = "walkqp"\nvariants = ["guess", "guess"]\n',
+        QUADPROG.replace("quadprog", "qpmad") + QUADPROG.replace("quadprog", "pyqpmad"),
+    ],
+    ids=["two entries", "one entry", "alias"],
+)
+def test_a_solver_set_with_duplicate_entries_is_refused(tmp_path, capsys, body):
+    sset = solver_set(tmp_path, body)
+    out = tmp_path / "res"
+    code = main(run_args(tiny_scenario(tmp_path), sset, out))
+    assert_refused(code, capsys, out, str(sset), "duplicate entry")
+
+
+BAD_FLAGS = [
+    (["--windows", "5:2"], "empty range"),
+    (["--windows", "a:b"], "cannot parse 'a:b'"),
+    (["--windows", "1:2:3"], "cannot parse"),
+    (["--windows", "0,,2"], "empty entry"),
+    (["--windows=-1"], "negative"),
+    (["--windows", "2:5"], "window 3 is out of range for scenario 'tiny'"),
+    (["--repeat", "-3"], "--repeat: must be at least 1, got -3"),
+    (["--repeat", "0"], "--repeat: must be at least 1"),
+    (["--repeat", "two"], "--repeat: expected an integer"),
+    (["--time-limit", "-1"], "--time-limit: must be a finite number of seconds > 0"),
+    (["--time-limit", "0"], "--time-limit: must be a finite number"),
+    (["--time-limit", "nan"], "--time-limit: must be a finite number"),
+    (["--time-limit", "inf"], "--time-limit: must be a finite number"),
+    (["--time-limit", "fast"], "--time-limit: expected a number of seconds, got 'fast'"),
+    (["--jobs", "0"], "--jobs: must be at least 1, got 0"),
+    (["--settings", "ultra"], "unknown settings profile 'ultra'"),
+    (["--settings", ","], "--settings ',': no profile given"),
+    (["--mode", "open-loop"], "--mode: invalid choice"),
+]
+
+
+@pytest.mark.parametrize(("flags", "why"), BAD_FLAGS, ids=[" ".join(f) for f, _ in BAD_FLAGS])
+def test_a_bad_flag_value_is_refused_with_the_reason(tmp_path, capsys, flags, why):
+    sset = solver_set(tmp_path, QUADPROG)
+    out = tmp_path / "res"
+    code = main([*run_args(tiny_scenario(tmp_path), sset, out), *flags])
+    assert_refused(code, capsys, out, why)
+
+
+@pytest.mark.parametrize(
+    ("content", "why"),
+    [
+        ("this is [not toml\n", "not valid TOML"),
+        (b"\x89PNG\r\n\x1a\n\x00\xff\xfe", "not a text (UTF-8) file"),
+        (None, "no such file"),
+    ],
+    ids=["syntax", "binary", "missing"],
+)
+def test_a_scenario_file_that_is_not_toml_is_refused(tmp_path, capsys, content, why):
+    scen = tmp_path / "broken.toml"
+    if isinstance(content, bytes):
+        scen.write_bytes(content)
+    elif content is not None:
+        scen.write_text(content)
+    out = tmp_path / "res"
+    code = main(run_args(scen, solver_set(tmp_path, QUADPROG), out))
+    assert_refused(code, capsys, out, str(scen), why)
+
+
+def test_a_solver_set_that_is_not_toml_is_refused(tmp_path, capsys):
+    sset = tmp_path / "set.toml"
+    sset.write_text("[[solver]\nbackend = 1\n")
+    out = tmp_path / "res"
+    code = main(run_args(tiny_scenario(tmp_path), sset, out))
+    assert_refused(code, capsys, out, str(sset), "not valid TOML")
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path, capsys, monkeypatch):
+    scen, sset = tiny_scenario(tmp_path), solver_set(tmp_path, QUADPROG)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    assert main(run_args(scen, sset, a_file)) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
+    assert a_file.read_text() == "x"
+    assert main(run_args(scen, sset, a_file / "sub")) == 2
+    assert "cannot write there" in capsys.readouterr().err
+    # a folder the user may not write (this test may run as root, who may: the probe is made to fail)
+    import walkqp.bench.preflight as preflight
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(preflight.tempfile, "mkstemp", denied)
+    out = tmp_path / "new" / "deeper"
+    code = main(run_args(scen, sset, out))
+    assert_refused(code, capsys, out, f"--out {out}", "Permission denied")
+    assert not (tmp_path / "new").exists()  # the folders the probe created are removed again
+
+
+def test_an_adapter_whose_factory_raises_is_failed_rows_not_a_traceback(tmp_path, capsys):
+    sset = solver_set(
+        tmp_path, QUADPROG + '[[solver]]\nbackend = "mine"\ncallable = "builtins:int"\n'
+    )
+    out = tmp_path / "res"
+    assert main(run_args(scen := tiny_scenario(tmp_path), sset, out, "--windows", "0:2")) == 1
+    df = pd.read_csv(out / scen.stem / "windows.csv")
+    mine = df[df["backend"] == "mine"]
+    assert len(mine) == 2 and set(mine["status"]) == {"error"}
+    assert mine["reason"].str.contains("adapter could not be built: TypeError").all()
+    assert df[df["backend"] == "quadprog"]["success"].all()
+    assert "mine (cold, high_accuracy) failed on 2 of 2 windows" in capsys.readouterr().err
+
+
+def test_quick_keeps_to_the_windows_a_short_scenario_has(tmp_path):
+    sset = solver_set(tmp_path, QUADPROG)
+    out = tmp_path / "res"
+    args = run_args(tiny_scenario(tmp_path), sset, out)
+    assert main([*args, "--quick"]) == 0
+    df = pd.read_csv(out / "tiny" / "windows.csv")
+    assert sorted(df["window"]) == [0, 1, 2]
+
+
+# ------------------------------------------------------------------ help
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", "--help"]])
+def test_help_says_what_the_tool_does_and_shows_the_common_commands(capsys, argv):
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "benchmark QP solvers on the window QPs of a walking MPC" in text
+    assert "the command line." not in text
+    for cmd in (
+        "walkqp-bench --scenario perturbed",
+        "walkqp-bench --scenario all --solvers paper",
+        "walkqp-bench --quick --scenario all --solvers quick",
+    ):
+        assert cmd in text
+    for code in ("0  everything ran", "1  the run finished", "2  bad input", "3  an output file"):
+        assert code in text
+
+
+# ------------------------------------------------------------------ output that cannot be written
+
+
+def test_a_disk_full_on_the_final_tables_keeps_every_row_in_the_journal(
+    tmp_path, capsys, monkeypatch
+):
+    import errno
+
+    scen = tiny_scenario(tmp_path)
+    sset = solver_set(tmp_path, QUADPROG + '[[solver]]\nbackend = "walkqp"\nvariants = ["guess"]\n')
+    out = tmp_path / "res"
+    real_to_csv = pd.DataFrame.to_csv
+
+    def full_disk(self, path=None, *args, **kwargs):
+        if path is not None and Path(path).name.startswith(".windows.csv."):
+            Path(path).write_text("scenario,win")  # a torn first block, then the disk is full
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_to_csv(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(pd.DataFrame, "to_csv", full_disk)
+    code = main(run_args(scen, sset, out))
+    err = capsys.readouterr().err
+    assert code == 3, err
+    folder = out / "tiny"
+    assert f"cannot write {folder / 'windows.csv'}: No space left on device" in err
+    assert "windows.partial.csv" in err and "--resume" in err
+    journal = pd.read_csv(folder / "windows.partial.csv")
+    assert len(journal) == 2 * 3 and set(journal["backend"]) == {"quadprog", "walkqp"}
+    assert not (folder / "windows.csv").exists()
+    assert not [p.name for p in folder.iterdir() if p.name.endswith(".tmp")]  # no temporary left
+    assert (folder / "reference.csv").exists()  # written before the disk filled up
+    # space again: --resume finishes from the journal without solving anything twice
+    monkeypatch.setattr(pd.DataFrame, "to_csv", real_to_csv)
+    assert main([*run_args(scen, sset, out), "--resume"]) == 0
+    df = pd.read_csv(folder / "windows.csv")
+    assert len(df) == 6 and not (folder / "windows.partial.csv").exists()
+    pd.testing.assert_series_equal(
+        df.sort_values(["backend", "window"])["objective"].reset_index(drop=True),
+        journal.sort_values(["backend", "window"])["objective"].reset_index(drop=True),
+    )
+
+
+class _FillingFile:
+    """A text file that accepts ``rows`` more writes, then fails like a full disk."""
+
+    def __init__(self, fh, rows: int) -> None:
+        self.fh, self.left = fh, rows
+
+    def write(self, text: str) -> int:
+        import errno
+
+        if self.left <= 0:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self.left -= 1
+        return self.fh.write(text)
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+def test_a_disk_full_mid_run_stops_with_the_finished_rows_kept(tmp_path, capsys, monkeypatch):
+    import walkqp.bench.journal as journal_module
+
+    scen = tiny_scenario(tmp_path, windows=5)
+    sset = solver_set(tmp_path, '[[solver]]\nbackend = "walkqp"\nvariants = ["guess"]\n')
+    out = tmp_path / "res"
+    # the header and three rows fit, the fourth row does not
+    monkeypatch.setattr(
+        journal_module,
+        "open",
+        lambda *a, **k: _FillingFile(open(*a, **k), 4),  # noqa: SIM115
+        raising=False,
+    )
+    code = main(run_args(scen, sset, out))
+    err = capsys.readouterr().err
+    assert code == 3, err
+    path = out / "tiny" / "windows.partial.csv"
+    assert f"cannot write {path}: No space left on device" in err
+    kept = pd.read_csv(path)
+    assert list(kept["window"]) == [0, 1, 2] and kept["success"].all()
+    assert not (out / "tiny" / "windows.csv").exists()
+    # space again: the run resumes at window 3
+    monkeypatch.undo()
+    assert main([*run_args(scen, sset, out), "--resume"]) == 0
+    assert list(pd.read_csv(out / "tiny" / "windows.csv")["window"]) == [0, 1, 2, 3, 4]
+
+
+def test_an_output_that_cannot_be_written_before_the_run_is_exit_3(tmp_path, capsys, monkeypatch):
+    import errno
+
+    import walkqp.bench.files as files
+
+    def full(path, text):
+        raise files.OutputWriteError(path, OSError(errno.ENOSPC, "No space left on device"))
+
+    monkeypatch.setattr("walkqp.bench.environment.write_text", full)
+    out = tmp_path / "res"
+    assert main(run_args(tiny_scenario(tmp_path), solver_set(tmp_path, QUADPROG), out)) == 3
+    err = capsys.readouterr().err
+    assert f"cannot write {out / 'environment.json'}" in err and "nothing was run" in err
+    assert not (out / "tiny").exists()

@@ -1,9 +1,19 @@
-"""``walkqp-bench``: the command line.
+"""``walkqp-bench``: benchmark QP solvers on the window QPs of a walking MPC.
+
+Builds the per-window QPs of linear MPC walking pattern generation (Dimitrov,
+Wieber, Ferreau, Diehl, ICRA 2008) for a scenario, feeds them in order to
+every backend of a solver set (the home-grown hot-started active-set solver
+and the installed QP solvers, cold, warm and hot), and writes one row per
+window and solver, a summary, reports and figures.
 
 Exit status: 0 everything ran and every row succeeded; 1 the run finished but
 something failed on the way (a rollout ended early, a backend failed on some
-window); 2 bad input (unknown or malformed scenario, solver set or setting),
-nothing written.
+window, a backend's own times were far below the harness clock); 2 bad input
+(unknown or malformed scenario, solver set, setting or flag value, an output
+folder that cannot be written), nothing written; 3 an output file could not
+be written during the run (disk full...): the message names the file, and the
+rows finished so far are kept in the scenario's journal
+``windows.partial.csv`` (``--resume`` continues from it).
 """
 
 from __future__ import annotations
@@ -12,10 +22,13 @@ import argparse
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
-EXIT_OK, EXIT_FAILURES, EXIT_BAD_INPUT = 0, 1, 2
+from walkqp.bench.preflight import positive_int, positive_seconds
+
+EXIT_OK, EXIT_FAILURES, EXIT_BAD_INPUT, EXIT_WRITE_FAILED = 0, 1, 2, 3
 SUBCOMMANDS = ("run", "list", "export", "report", "scale")
 
 
@@ -49,20 +62,6 @@ def cmd_export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _parse_windows(text: str | None) -> list[int] | None:
-    """``"0:100"``, ``"120,132,140"`` or ``"0:10,132"`` -> window indices."""
-    if not text:
-        return None
-    out: list[int] = []
-    for part in text.split(","):
-        if ":" in part:
-            a, b = part.split(":", 1)
-            out += list(range(int(a), int(b)))
-        else:
-            out.append(int(part))
-    return out
-
-
 QUICK = {"windows": "120:150", "repeat": 1}
 
 
@@ -70,33 +69,49 @@ def cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from walkqp.bench.environment import pin_threads, write_environment
+    from walkqp.bench.files import OutputWriteError
     from walkqp.bench.plan import RunConfig, expand
+    from walkqp.bench.preflight import (
+        InputError,
+        check_callables,
+        check_output_folder,
+        check_windows,
+        parse_windows,
+    )
     from walkqp.bench.runner import run_scenario
     from walkqp.bench.solversets import PROFILES, SolverSetError, load_solver_set
     from walkqp.mpc.scenario import ScenarioError, builtin_scenarios, load_scenario
     from walkqp.studies.baseline import scenario_baseline
 
+    # everything is checked before anything runs or is written (exit 2)
     names: list[str] = []
     for s in args.scenario or ["nominal"]:
         names += builtin_scenarios() if s == "all" else [s]
     try:
         scenarios = [load_scenario(n) for n in names]
         sset = load_solver_set(args.solvers)
+        check_callables(sset)
     except (ScenarioError, SolverSetError) as exc:
         _err(str(exc))
         return EXIT_BAD_INPUT
     settings = list(sset.settings)
-    if args.settings:
-        settings = [s.strip() for s in args.settings.split(",") if s.strip()]
+    if args.settings is not None:
+        settings = list(dict.fromkeys(s.strip() for s in args.settings.split(",") if s.strip()))
         bad = [s for s in settings if s not in PROFILES]
-        if bad:
-            _err(f"unknown settings profile {bad[0]!r} (valid: {', '.join(PROFILES)})")
+        if bad or not settings:
+            what = f"unknown settings profile {bad[0]!r}" if bad else "no profile given"
+            _err(f"--settings {args.settings!r}: {what} (valid: {', '.join(PROFILES)})")
             return EXIT_BAD_INPUT
     settings.sort(key=lambda s: PROFILES.index(s))  # high_accuracy leads
     try:
-        windows = _parse_windows(args.windows or (QUICK["windows"] if args.quick else None))
-    except ValueError:
-        _err(f"--windows: cannot parse {args.windows!r} (use e.g. 0:100 or 120,132)")
+        windows = None
+        if args.windows is not None:
+            windows = parse_windows(args.windows)
+            check_windows(windows, scenarios, f"--windows {args.windows}")
+        elif args.quick:
+            windows = _quick_windows(scenarios)
+    except InputError as exc:
+        _err(str(exc))
         return EXIT_BAD_INPUT
     cfg = RunConfig(
         settings=tuple(settings),
@@ -106,21 +121,26 @@ def cmd_run(args: argparse.Namespace) -> int:
         time_limit=args.time_limit,
         resume=args.resume,
         progress=not args.no_progress,
-        jobs=max(1, args.jobs),
+        jobs=args.jobs,
     )
     try:
         expand(sset, settings)
+        check_output_folder(args.out)  # last: the only check that creates something
+    except InputError as exc:
+        _err(str(exc))
+        return EXIT_BAD_INPUT
     except (KeyError, ValueError) as exc:
         _err(str(exc.args[0] if exc.args else exc))
         return EXIT_BAD_INPUT
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     pins = pin_threads()
     code = EXIT_OK
     t0 = time.perf_counter()
+    phase, done = "start", []
     try:
         write_environment(out, cfg, sset)
         for sc in scenarios:
+            phase = sc.name
             t1 = time.perf_counter()
             df, summary, messages = run_scenario(sc, sset, cfg, out, on_reference=scenario_baseline)
             for m in messages:
@@ -131,17 +151,63 @@ def cmd_run(args: argparse.Namespace) -> int:
                 f"\n{sc.name}: {df['window'].nunique()} windows x {len(summary)} combinations in {time.perf_counter() - t1:.1f} s -> {out / sc.name}"
             )
             print(_summary_text(summary))
+            done.append(sc.name)
+        phase = "report"
+        if not args.no_report:
+            try:
+                from walkqp.report import write_report
+
+                write_report(out, [sc.name for sc in scenarios])
+            except ImportError:
+                pass
+    except OutputWriteError as exc:
+        return _write_failed(exc, out, phase, done)
     finally:
         pins.unregister() if hasattr(pins, "unregister") else None
-    if not args.no_report:
-        try:
-            from walkqp.report import write_report
-
-            write_report(out, [sc.name for sc in scenarios])
-        except ImportError:
-            pass
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return code
+
+
+def _quick_windows(scenarios) -> list[int]:
+    """``--quick``'s windows (:data:`QUICK`), those every scenario records; else its first 30.
+
+    Refused (:class:`walkqp.bench.preflight.InputError`) only when a scenario
+    records no window at all.
+    """
+    from walkqp.bench.preflight import InputError, parse_windows
+
+    wanted = parse_windows(QUICK["windows"], "--quick")
+    n = min(sc.run.windows for sc in scenarios)
+    kept = [i for i in wanted if i < n]
+    if not kept:
+        kept = list(range(min(n, len(wanted))))
+    if not kept:
+        raise InputError("--quick: a scenario records no window")
+    return kept
+
+
+def _write_failed(exc: OSError, out: Path, phase: str, done: list[str]) -> int:
+    """Exit status 3: say which file could not be written, and what is kept.
+
+    ``phase`` is ``"start"`` (environment.json), a scenario name (its tables)
+    or ``"report"``; ``done`` the scenarios whose tables are complete.
+    """
+    path = getattr(exc, "path", None) or exc.filename
+    msg = f"cannot write {path or 'the output'}: {exc.strerror or exc}"
+    if phase == "start":
+        msg += "; nothing was run"
+    elif phase == "report":
+        msg += f"; every table is written, only the report is missing (walkqp-bench report {out})"
+    else:
+        journal = out / phase / "windows.partial.csv"
+        if journal.exists():
+            msg += f"; the rows of {phase} finished so far are kept in {journal} (free space, then rerun with --resume)"
+        else:
+            msg += f"; no row of {phase} had finished"
+    if done and phase != "report":
+        msg += f"; the tables of {', '.join(done)} are complete"
+    _err(msg)
+    return EXIT_WRITE_FAILED
 
 
 def _summary_text(summary) -> str:
@@ -223,10 +289,43 @@ def cmd_list(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+EPILOG = """\
+most common commands:
+  walkqp-bench --scenario perturbed                # one scenario, the default solver set
+  walkqp-bench --scenario all --solvers paper      # every built-in scenario, the paper's solvers
+  walkqp-bench --quick --scenario all --solvers quick   # what CI runs (30 windows, one repeat)
+
+'run' is the default command: 'walkqp-bench run --help' lists its options.
+
+exit status:
+  0  everything ran and every row succeeded
+  1  the run finished, but some row failed (a backend failed, was inaccurate or too
+     slow on some window), a rollout ended early, or a backend's own times were far
+     below the harness clock: the notes on stderr say which
+  2  bad input (scenario, solver set, settings profile, flag value, output folder):
+     nothing written
+  3  an output file could not be written during the run (disk full...): the message
+     names the file; the finished rows are kept in <out>/<scenario>/windows.partial.csv
+     and --resume continues from them
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="walkqp-bench", description=__doc__.split("\n\n")[0])
+    about = "\n\n".join(__doc__.split("\n\n")[:2]).replace("``", "")
+    p = argparse.ArgumentParser(
+        prog="walkqp-bench",
+        description=about,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = p.add_subparsers(dest="command")
-    r = sub.add_parser("run", help="benchmark backends on scenarios (the default command)")
+    r = sub.add_parser(
+        "run",
+        help="benchmark backends on scenarios (the default command)",
+        description=about,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     r.add_argument(
         "--scenario",
         action="append",
@@ -238,18 +337,23 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--settings", help="comma-separated settings profiles (default: the solver set's)"
     )
-    r.add_argument("--repeat", type=int, help="solves per window and backend (default 5; quick 1)")
+    r.add_argument(
+        "--repeat", type=positive_int, help="solves per window and backend (default 5; quick 1)"
+    )
     r.add_argument("--windows", help="subset of recorded windows, e.g. 0:100 or 120,132")
     r.add_argument("--out", default="results", help="output folder (default results)")
     r.add_argument("--quick", action="store_true", help=f"windows {QUICK['windows']}, one repeat")
     r.add_argument("--mode", choices=("replay", "closed-loop"), default="replay")
     r.add_argument(
-        "--time-limit", type=float, default=1.0, help="per-solve time limit in seconds (default 1)"
+        "--time-limit",
+        type=positive_seconds,
+        default=1.0,
+        help="per-solve time limit in seconds, by the adapter's or the harness's clock, whichever is slower (default 1)",
     )
     r.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     r.add_argument(
         "--jobs",
-        type=int,
+        type=positive_int,
         default=1,
         help="backends run at once (their combinations each in a worker process; default 1; replay mode)",
     )
@@ -274,8 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument(
         "--settings", help="comma-separated settings profiles (default: the solver set's)"
     )
-    sc.add_argument("--repeat", type=int, default=3)
-    sc.add_argument("--windows", type=int, default=40, help="windows per N")
+    sc.add_argument("--repeat", type=positive_int, default=3)
+    sc.add_argument("--windows", type=positive_int, default=40, help="windows per N")
     sc.add_argument("--out", default="results")
     sc.set_defaults(func=cmd_scale)
     sub.add_parser("list", help="scenarios, solver sets and installed backends").set_defaults(
@@ -289,7 +393,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv or argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help"):
         argv = ["run", *argv]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a malformed flag (2, argparse's message printed)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     t0 = time.perf_counter()
     code = args.func(args)
     if getattr(args, "verbose_time", False):

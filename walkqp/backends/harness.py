@@ -14,12 +14,24 @@ The time-limit rule and the repeat budget use ``limit_time(out) = max(solve_s,
 harness_s)``, so an adapter can never make itself faster than the harness saw
 it.  :func:`time_flag` flags an outcome whose adapter accounts for much less
 than the harness measured.
+
+On a loaded machine the thread can be preempted in the few microseconds
+between the harness's clock and the adapter's own (measured here: 4 of 3000
+quadprog solves at load 8 on 2 cores had a gap over 1 ms, every one with an
+involuntary context switch).  So the harness also reads the thread's
+run-queue wait (the second field of Linux's ``/proc/<pid>/task/<tid>/schedstat``:
+time spent runnable but not running) before and after the call, stores it as
+``info["harness_wait_s"]``, and the flag compares the adapter's account with
+``harness_s - harness_wait_s``: time the thread spent waiting for a CPU is the
+machine's, not the adapter's.  Where schedstat is unavailable the wait counts 0.
 """
 
 from __future__ import annotations
 
 import gc
 import math
+import os
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -28,6 +40,8 @@ from walkqp.backends.contract import SolveOutcome, sanitize_outcome
 from walkqp.mpc.qp import WindowQP
 
 __all__ = [
+    "busy_time",
+    "run_queue_wait_ns",
     "FLAG_BELOW_HARNESS",
     "FLAG_MIN_GAP_S",
     "FLAG_RATIO",
@@ -47,6 +61,27 @@ FLAG_RATIO = 0.5
 
 #: ... and more than this many seconds below it (the harness's own overhead is microseconds).
 FLAG_MIN_GAP_S = 1e-3
+
+
+_SCHEDSTAT = threading.local()
+
+
+def run_queue_wait_ns() -> int | None:
+    """This thread's total run-queue wait in ns (Linux schedstat), or None where unavailable."""
+    fd = getattr(_SCHEDSTAT, "fd", None)
+    if fd is None or _SCHEDSTAT.pid != os.getpid():  # a forked child opens its own
+        if getattr(_SCHEDSTAT, "missing", False):
+            return None
+        try:
+            fd = os.open(f"/proc/self/task/{threading.get_native_id()}/schedstat", os.O_RDONLY)
+        except OSError:
+            _SCHEDSTAT.missing = True
+            return None
+        _SCHEDSTAT.fd, _SCHEDSTAT.pid = fd, os.getpid()
+    try:
+        return int(os.pread(fd, 128, 0).split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def _finite(v: Any) -> bool:
@@ -69,12 +104,15 @@ def timed_solve(
 
     The clock runs around the adapter call only (the sanitising of
     :func:`walkqp.backends.contract.sanitize_outcome` comes after it), with
-    the garbage collector off.  An exception of type ``catch`` escaping the
+    the garbage collector off; the thread's run-queue wait over the call goes
+    to ``info["harness_wait_s"]`` (0 where the kernel does not report it).
+    An exception of type ``catch`` escaping the
     adapter becomes a ``status="error"`` outcome whose ``solve_s`` and
     ``wall_s`` are the harness time (the call took that long).  Whatever the
     adapter put in ``harness_s`` is overwritten.
     """
     enabled = gc.isenabled()
+    w0 = run_queue_wait_ns()
     t0 = time.perf_counter_ns()
     gc.disable()
     try:
@@ -89,8 +127,10 @@ def timed_solve(
     finally:
         if enabled:
             gc.enable()
+    w1 = run_queue_wait_ns()
     out = sanitize_outcome(raw)
     out.harness_s = (t1 - t0) * 1e-9
+    out.info["harness_wait_s"] = (w1 - w0) * 1e-9 if w0 is not None and w1 is not None else 0.0
     return out
 
 
@@ -131,6 +171,18 @@ def solve_repeats(
     return outs
 
 
+def busy_time(out: Any) -> float:
+    """``harness_s - info["harness_wait_s"]``: the call's time less the thread's wait for a CPU.
+
+    NaN when the harness did not time the call.
+    """
+    h = getattr(out, "harness_s", math.nan)
+    if not _finite(h):
+        return math.nan
+    wait = getattr(out, "info", {}).get("harness_wait_s", 0.0)
+    return max(0.0, float(h) - (float(wait) if _finite(wait) else 0.0))
+
+
 def claimed_time(out: Any) -> float:
     """The adapter's own account of the whole call: ``max(wall_s, solve_s + build_s, solve_s)``.
 
@@ -152,10 +204,12 @@ def time_flag(claimed_s: float, harness_s: float) -> str:
     """:data:`FLAG_BELOW_HARNESS` when the adapter's account is far below the harness clock, else ``""``.
 
     The rule: ``claimed_s < FLAG_RATIO * harness_s`` and ``harness_s -
-    claimed_s > FLAG_MIN_GAP_S``.  The ratio keeps a slow but honest call (its
-    own account within a factor 2 of the harness) unflagged; the absolute gap
-    keeps the harness's overhead (a few microseconds of Python call, far
-    below 1 ms) from ever flagging a fast honest call.
+    claimed_s > FLAG_MIN_GAP_S``, where the runner passes the
+    :func:`busy_time` as ``harness_s`` (the run-queue wait taken out).  The
+    ratio keeps a slow but honest call (its own account within a factor 2 of
+    the harness) unflagged; the absolute gap keeps the harness's overhead (a
+    few microseconds of Python call, far below 1 ms) from ever flagging a fast
+    honest call.
     """
     if not (math.isfinite(harness_s) and math.isfinite(claimed_s)):
         return ""

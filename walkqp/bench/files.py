@@ -1,7 +1,10 @@
 """Atomic output files: write to a temporary file beside the target, then rename.
 
 A reader (or an interrupted run) never sees a half-written table: the rename is
-atomic on POSIX file systems.
+atomic on POSIX file systems.  A write that fails (disk full, folder not
+writable) removes its temporary file and raises :class:`OutputWriteError`
+naming the target, so the command line can say which file could not be
+written (exit status 3) while the run's journal keeps the finished rows.
 """
 
 from __future__ import annotations
@@ -14,17 +17,43 @@ from pathlib import Path
 import pandas as pd
 
 
+class OutputWriteError(OSError):
+    """An output file could not be written; ``path`` is the file, ``errno``/``strerror`` why."""
+
+    def __init__(self, path: str | Path, cause: OSError) -> None:
+        super().__init__(cause.errno, cause.strerror or str(cause), str(path))
+        self.path = Path(path)
+
+    def __str__(self) -> str:
+        return f"cannot write {self.path}: {self.strerror}"
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a temporary path in the target's folder, then rename it."""
+    """Call ``write(tmp)`` on a temporary path in the target's folder, then rename it.
+
+    Raises
+    ------
+    OutputWriteError
+        Any ``OSError`` on the way (the folder, the temporary file, the
+        write, the rename); the temporary file is removed and the target is
+        left as it was.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    tmp: str | None = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
         write(Path(tmp))
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as exc:
+        if tmp is not None:
+            try:
+                Path(tmp).unlink(missing_ok=True)
+            except OSError:
+                pass
+        if isinstance(exc, OSError) and not isinstance(exc, OutputWriteError):
+            raise OutputWriteError(path, exc) from exc
         raise
     return path
 

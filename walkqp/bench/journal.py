@@ -18,6 +18,7 @@ from typing import Any
 
 import pandas as pd
 
+from walkqp.bench.files import OutputWriteError
 from walkqp.bench.rows import COLUMNS
 
 
@@ -40,20 +41,41 @@ class Journal:
             }
         elif path.exists():
             path.unlink()
-        path.parent.mkdir(parents=True, exist_ok=True)
         new = not path.exists() or path.stat().st_size == 0
-        self._fh = open(path, "a", newline="")  # noqa: SIM115 - kept open for the run
-        self._writer = csv.writer(self._fh)
-        if new:
-            self._writer.writerow(COLUMNS)
-            self._fh.flush()
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(path, "a", newline="")  # noqa: SIM115 - kept open for the run
+            self._writer = csv.writer(self._fh)
+            if new:
+                self._writer.writerow(COLUMNS)
+                self._fh.flush()
+        except OSError as exc:
+            raise OutputWriteError(path, exc) from exc
 
     def add(self, row: dict[str, Any]) -> None:
-        self._writer.writerow(
-            ["" if isinstance(v, float) and math.isnan(v) else v for v in (row[c] for c in COLUMNS)]
-        )
-        self._fh.flush()
+        """Append one row and flush it to disk.
+
+        Raises
+        ------
+        OutputWriteError
+            The row could not be written (disk full...): the rows before it
+            are in the file, this one is not recorded.
+        """
+        try:
+            self._writer.writerow(
+                [
+                    "" if isinstance(v, float) and math.isnan(v) else v
+                    for v in (row[c] for c in COLUMNS)
+                ]
+            )
+            self._fh.flush()
+        except OSError as exc:
+            raise OutputWriteError(self.path, exc) from exc
         self.rows.append(row)
 
     def close(self) -> None:
-        self._fh.close()
+        """Close the file; a failing final flush (the row that failed in :meth:`add`) is dropped."""
+        try:
+            self._fh.close()
+        except OSError:
+            pass

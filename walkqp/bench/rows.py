@@ -18,7 +18,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from walkqp.backends.harness import claimed_time, limit_time, median_finite, time_flag
+from walkqp.backends.harness import (
+    busy_time,
+    claimed_time,
+    limit_time,
+    median_finite,
+    time_flag,
+)
 from walkqp.bench.metrics import evaluate
 from walkqp.bench.plan import Combination
 from walkqp.mpc.qp import WindowQP
@@ -105,7 +111,8 @@ def make_row(
     ``harness_s`` is the median of the harness clock; ``time_flag`` is
     :func:`walkqp.backends.harness.time_flag` of the medians of the adapter's
     own account (:func:`~walkqp.backends.harness.claimed_time`) and of the
-    harness clock.
+    harness clock less the thread's run-queue wait
+    (:func:`~walkqp.backends.harness.busy_time`).
     """
     out = outs[-1]
     m = evaluate(qp, out, ref_x, settings_profile=combo.settings) if out.x is not None else None
@@ -115,7 +122,9 @@ def make_row(
     t_med = _median(times)
     h_med = median_finite([getattr(o, "harness_s", math.nan) for o in outs])
     t_lim = median_finite([limit_time(o) for o in outs])
-    flag = time_flag(median_finite([claimed_time(o) for o in outs]), h_med)
+    flag = time_flag(
+        median_finite([claimed_time(o) for o in outs]), median_finite([busy_time(o) for o in outs])
+    )
     if out.found and math.isfinite(t_lim) and t_lim > time_limit:
         clock = "" if t_lim == t_med else ", by the harness clock"
         reason = "; ".join(

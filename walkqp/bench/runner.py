@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from walkqp.bench.export import footsteps_table, windows_table
-from walkqp.bench.files import write_csv, write_text
+from walkqp.bench.files import OutputWriteError, write_csv, write_text
 from walkqp.bench.journal import Journal
 from walkqp.bench.plan import RunConfig, expand
 from walkqp.bench.replay import replay
@@ -48,6 +48,10 @@ def run_scenario(
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:
     """Run one scenario; write its tables.  Returns (windows, summary, messages).
 
+    A file that cannot be written raises
+    :class:`walkqp.bench.files.OutputWriteError`; the journal
+    (``windows.partial.csv``) then keeps every row finished so far.
+
     ``on_reference(sc, reference_rollout, folder)`` runs once the reference
     rollout exists and returns messages: how a later stage (the preview-control
     baseline of :mod:`walkqp.studies.baseline`) joins a run without the bench
@@ -56,7 +60,10 @@ def run_scenario(
     combos, skip_notes = expand(solver_set, cfg.settings)
     messages = list(notes or []) + skip_notes
     folder = out / sc.name
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputWriteError(folder, exc) from exc
     ro = reference_rollout(sc)
     write_reference(ro, folder)
     if not ro.ok:
@@ -94,7 +101,8 @@ def run_scenario(
             messages.append(
                 f"{sc.name}: {b} ({v}, {s}) failed on {len(bad)} of {len(g)} windows, first window {int(first['window'])}: {first['status']} {first['reason']}".rstrip()
             )
-        flagged = g[g["time_flag"].fillna("").astype(str) != ""]
+        flag = g["time_flag"]  # "" or NaN (a resumed journal's empty cell): not flagged
+        flagged = g[flag.notna() & (flag.astype(str) != "")]
         if len(flagged):
             first = flagged.iloc[0]
             messages.append(

@@ -18,7 +18,8 @@ A solver set (``solvers/NAME.toml``)::
 
 An entry naming a backend that is not installed is skipped with a note.  An
 unknown key, a variant the backend does not have, or an unknown settings
-profile is refused with the list of valid names.
+profile is refused with the list of valid names; so is a (backend, variant)
+named twice (``backend = "*"`` counts as its own name).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from walkqp.backends.settings import _ALIASES
 
 SOLVERS_DIR = Path(__file__).resolve().parents[2] / "solvers"
 PROFILES = ("high_accuracy", "default")
@@ -74,6 +77,7 @@ def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
                 f"{source}: settings: unknown profile {s!r} (valid: {', '.join(PROFILES)})"
             )
     entries = []
+    seen: dict[tuple[str, str], int] = {}
     raw = data.get("solver", [])
     if not isinstance(raw, list) or not raw:
         raise SolverSetError(f"{source}: solver: at least one [[solver]] table is needed")
@@ -102,6 +106,16 @@ def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
         cal = e.get("callable")
         if cal is not None and (not isinstance(cal, str) or ":" not in cal):
             raise SolverSetError(f"{where}.callable: must be 'module:function', got {cal!r}")
+        name = e["backend"] if cal is not None else _ALIASES.get(e["backend"], e["backend"])
+        for v in variants:
+            if (name, v) in seen:
+                first = seen[(name, v)]
+                again = "twice in this entry" if first == i else f"also in solver[{first}]"
+                raise SolverSetError(
+                    f"{where}: duplicate entry: backend {e['backend']!r} variant {v!r} is {again}"
+                    " (each (backend, variant) once: its rows would collide)"
+                )
+            seen[(name, v)] = i
         entries.append(SolverEntry(e["backend"], tuple(variants), dict(extra), cal))
     return SolverSet(
         str(data.get("name", Path(source).stem)),
@@ -126,5 +140,9 @@ def load_solver_set(name_or_path: str | Path) -> SolverSet:
     except FileNotFoundError:
         raise SolverSetError(f"{path}: no such file") from None
     except tomllib.TOMLDecodeError as exc:
-        raise SolverSetError(f"{path}: {exc}") from None
+        raise SolverSetError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise SolverSetError(f"{path}: not a text (UTF-8) file, so not TOML") from None
+    except OSError as exc:
+        raise SolverSetError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     return parse_solver_set(data, str(path))

@@ -44,10 +44,40 @@ class _InProcess:
 
 
 def open_adapter(combo: Combination, cfg: RunConfig) -> Any:
-    """In-process for the home-grown solver (when running one job), else in a worker process."""
-    if cfg.jobs <= 1 and (not cfg.isolate or combo.backend == "walkqp"):
-        return _InProcess(combo, cfg.time_limit)
-    return _Isolated(combo, cfg.time_limit)
+    """In-process for the home-grown solver (when running one job), else in a worker process.
+
+    An adapter that cannot be built (its factory raises, in this process or
+    in the worker) gives a :class:`_Unbuildable` runner: every window of the
+    combination becomes a failed ``status="error"`` row saying why, and the
+    run goes on with the other combinations.
+    """
+    try:
+        if cfg.jobs <= 1 and (not cfg.isolate or combo.backend == "walkqp"):
+            return _InProcess(combo, cfg.time_limit)
+        return _Isolated(combo, cfg.time_limit)
+    except Exception as exc:  # noqa: BLE001 - a user factory can raise anything
+        return _Unbuildable(f"adapter could not be built: {type(exc).__name__}: {exc}")
+
+
+class _Unbuildable:
+    """Stands in for an adapter whose factory failed: every solve is a failed outcome."""
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+
+    def reset(self) -> None:
+        pass
+
+    def solve_many(
+        self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
+    ) -> list[Any]:
+        return [backends.SolveOutcome.failure("error", self.reason)]
+
+    def commit(self, qp: WindowQP, outcome: Any) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
 
 
 class _Isolated:

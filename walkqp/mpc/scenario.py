@@ -492,7 +492,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except FileNotFoundError:
         raise ScenarioError(source, "file", "no such file") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "toml", str(exc)) from None
+        raise ScenarioError(source, "toml", f"not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(source, "file", "not a text (UTF-8) file, so not TOML") from None
+    except OSError as exc:
+        raise ScenarioError(source, "file", f"cannot be read ({exc.strerror or exc})") from None
     return parse_scenario(data, source)
 
 
