@@ -469,3 +469,18 @@ def test_an_output_that_cannot_be_written_before_the_run_is_exit_3(tmp_path, cap
     err = capsys.readouterr().err
     assert f"cannot write {out / 'environment.json'}" in err and "nothing was run" in err
     assert not (out / "tiny").exists()
+
+
+def test_export_and_scale_refuse_bad_input_before_writing(tmp_path, capsys):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    assert main(["export", "--scenario", "nominal", "--out", str(a_file)]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
+    out = tmp_path / "scale"
+    assert main(["scale", "--n", "0", "--out", str(out)]) == 2
+    assert "must be positive" in capsys.readouterr().err and not out.exists()
+    sset = solver_set(tmp_path, '[[solver]]\nbackend = "mine"\ncallable = "no_such_module_y:f"\n')
+    assert main(["scale", "--solvers", str(sset), "--out", str(out)]) == 2
+    assert "no_such_module_y" in capsys.readouterr().err and not out.exists()
+    assert main(["scale", "--repeat", "0", "--out", str(out)]) == 2
+    assert "--repeat: must be at least 1" in capsys.readouterr().err and not out.exists()

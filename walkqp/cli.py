@@ -38,16 +38,23 @@ def _err(msg: str) -> None:
 
 def cmd_export(args: argparse.Namespace) -> int:
     from walkqp.bench.export import export_rollout
+    from walkqp.bench.files import OutputWriteError
+    from walkqp.bench.preflight import InputError, check_output_folder
     from walkqp.mpc.closedloop import rollout
     from walkqp.mpc.scenario import ScenarioError, load_scenario
 
     try:
         sc = load_scenario(args.scenario)
-    except ScenarioError as exc:
+        check_output_folder(args.out)
+    except (ScenarioError, InputError) as exc:
         _err(str(exc))
         return EXIT_BAD_INPUT
     ro = rollout(sc)
-    paths = export_rollout(ro, args.out)
+    try:
+        paths = export_rollout(ro, args.out)
+    except OutputWriteError as exc:
+        _err(str(exc))
+        return EXIT_WRITE_FAILED
     build = np.median(ro.build_times) * 1e6 if ro.build_times else float("nan")
     print(
         f"{sc.name}: {len(ro.windows)} windows, status {ro.status}; median window build {build:.0f} us"
@@ -238,13 +245,18 @@ def _summary_text(summary) -> str:
 def cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from walkqp.bench.files import OutputWriteError
     from walkqp.report import write_report
 
     folder = Path(args.dir)
     if not folder.is_dir():
         _err(f"{folder}: no such results folder")
         return EXIT_BAD_INPUT
-    paths = write_report(folder, args.scenario)
+    try:
+        paths = write_report(folder, args.scenario)
+    except OutputWriteError as exc:
+        _err(f"{exc}; the tables are untouched")
+        return EXIT_WRITE_FAILED
     print(f"wrote {len(paths)} files under {folder}")
     return EXIT_OK
 
@@ -252,20 +264,35 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_scale(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from walkqp.bench.files import OutputWriteError
+    from walkqp.bench.preflight import (
+        InputError,
+        check_callables,
+        check_output_folder,
+        remove_created,
+    )
     from walkqp.bench.solversets import SolverSetError, load_solver_set
     from walkqp.studies.scaling import main_scale
 
     try:
-        load_solver_set(args.solvers)
+        check_callables(load_solver_set(args.solvers))
         Ns = [int(v) for v in args.n.split(",")]
-    except SolverSetError as exc:
+        created = check_output_folder(args.out)
+    except (SolverSetError, InputError) as exc:
         _err(str(exc))
         return EXIT_BAD_INPUT
     except ValueError:
         _err(f"--n: expected comma-separated integers, got {args.n!r}")
         return EXIT_BAD_INPUT
     settings = [s.strip() for s in args.settings.split(",")] if args.settings else None
-    return main_scale(Ns, args.solvers, settings, args.repeat, Path(args.out), args.windows)
+    try:
+        code = main_scale(Ns, args.solvers, settings, args.repeat, Path(args.out), args.windows)
+        if code == EXIT_BAD_INPUT:  # refused by the study's own checks: leave nothing behind
+            remove_created(created)
+        return code
+    except OutputWriteError as exc:
+        _err(str(exc))
+        return EXIT_WRITE_FAILED
 
 
 def cmd_list(args: argparse.Namespace) -> int:

@@ -21,6 +21,7 @@ module            what it holds
 ``walkqp``        the home-grown primal active-set solver with the paper's hot start
 ``registry``      (backend, variant) -> factory; :func:`make_adapter`
 ``isolation``     every adapter but the home-grown one in a worker process
+``harness``       the harness clock around every ``solve`` call, the time flag
 ================  ===========================================================
 
 This face re-exports the public names, so ``from walkqp.backends import SolveOutcome``

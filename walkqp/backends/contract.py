@@ -53,7 +53,9 @@ catch-everything / NaN-check / ``wall_s`` part of the contract around a
 
 Timings
 -------
-``wall_s`` is the whole adapter call.  ``solve_s`` is measured with
+The runner does not rely on them alone: it times every ``solve`` call itself
+(``harness_s``, :mod:`walkqp.backends.harness`) and applies time limits to
+the slower clock.  ``wall_s`` is the whole adapter call.  ``solve_s`` is measured with
 ``perf_counter`` around the solver call only and ``build_s`` is the problem
 build / conversion time:
 

@@ -13,8 +13,9 @@ module             what it holds
 ``environment``    the machine a run ran on, one-thread BLAS
 ``metrics``        accuracy of a solution against the exact one
 ``solversets``     solver-set TOML files
+``preflight``      checks of a run's input before anything runs (exit 2)
 ``export``         a rollout as files (qpbenchmark's Parquet layout)
-``files``          atomic writes
+``files``          atomic writes, :class:`OutputWriteError` naming the file
 ``progress``       the progress bar
 =================  ==========================================================
 """

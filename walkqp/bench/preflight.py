@@ -34,6 +34,7 @@ __all__ = [
     "parse_windows",
     "positive_int",
     "positive_seconds",
+    "remove_created",
 ]
 
 
@@ -152,11 +153,12 @@ def check_callables(sset: SolverSet) -> None:
 # ------------------------------------------------------------------ output folder
 
 
-def check_output_folder(out: str | Path, flag: str = "--out") -> None:
+def check_output_folder(out: str | Path, flag: str = "--out") -> list[Path]:
     """Create ``out`` (and its parents) and write and remove a probe file in it.
 
     On failure the folders this call created are removed again, so a refused
-    run leaves nothing behind.
+    run leaves nothing behind.  Returns the folders it created, deepest first
+    (for :func:`remove_created` when a later check refuses the run).
 
     Raises
     ------
@@ -183,9 +185,15 @@ def check_output_folder(out: str | Path, flag: str = "--out") -> None:
             os.close(fd)
             os.unlink(probe)
     except OSError as exc:
-        for d in created:  # deepest first
-            try:
-                d.rmdir()
-            except OSError:
-                pass
+        remove_created(created)
         raise InputError(f"{flag} {out}: cannot write there ({exc.strerror or exc})") from None
+    return created
+
+
+def remove_created(created: Sequence[Path]) -> None:
+    """Remove the folders :func:`check_output_folder` created (deepest first), where still empty."""
+    for d in created:
+        try:
+            d.rmdir()
+        except OSError:
+            pass
