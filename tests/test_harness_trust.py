@@ -323,6 +323,24 @@ def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path, capsys, mo
     assert not (tmp_path / "new").exists()  # the folders the probe created are removed again
 
 
+def test_a_scenario_given_twice_is_refused(tmp_path, capsys):
+    scen = tiny_scenario(tmp_path)
+    copy = tmp_path / "copy.toml"
+    copy.write_text(scen.read_text())  # another file, the same name = the same output folder
+    sset, out = solver_set(tmp_path, QUADPROG), tmp_path / "res"
+    args = run_args(scen, sset, out)
+    assert main([*args, "--scenario", str(scen)]) == 2
+    assert_refused(2, capsys, out, "scenario 'tiny' is given twice")
+    assert main([*args, "--scenario", str(copy)]) == 2
+    assert_refused(2, capsys, out, f"({scen} and {copy})")
+
+
+def test_windows_with_closed_loop_is_refused_not_ignored(tmp_path, capsys):
+    sset, out = solver_set(tmp_path, QUADPROG), tmp_path / "res"
+    args = run_args(tiny_scenario(tmp_path), sset, out, "--mode", "closed-loop", "--windows", "0:2")
+    assert_refused(main(args), capsys, out, "--windows 0:2: not used by --mode closed-loop")
+
+
 def test_an_adapter_whose_factory_raises_is_failed_rows_not_a_traceback(tmp_path, capsys):
     sset = solver_set(
         tmp_path, QUADPROG + '[[solver]]\nbackend = "mine"\ncallable = "builtins:int"\n'

@@ -82,6 +82,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         InputError,
         check_callables,
         check_output_folder,
+        check_scenarios_distinct,
         check_windows,
         parse_windows,
     )
@@ -111,7 +112,13 @@ def cmd_run(args: argparse.Namespace) -> int:
             return EXIT_BAD_INPUT
     settings.sort(key=lambda s: PROFILES.index(s))  # high_accuracy leads
     try:
+        check_scenarios_distinct(scenarios)
         windows = None
+        if args.windows is not None and args.mode == "closed-loop":
+            raise InputError(
+                f"--windows {args.windows}: not used by --mode closed-loop "
+                "(each backend drives the whole rollout); leave it out"
+            )
         if args.windows is not None:
             windows = parse_windows(args.windows)
             check_windows(windows, scenarios, f"--windows {args.windows}")
@@ -369,7 +376,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--windows", help="subset of recorded windows, e.g. 0:100 or 120,132")
     r.add_argument("--out", default="results", help="output folder (default results)")
-    r.add_argument("--quick", action="store_true", help=f"windows {QUICK['windows']}, one repeat")
+    r.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"windows {QUICK['windows']} (those the scenario records; else its first 30), one repeat",
+    )
     r.add_argument("--mode", choices=("replay", "closed-loop"), default="replay")
     r.add_argument(
         "--time-limit",

@@ -7,7 +7,8 @@ into exit status 2 with nothing written.  The flag-value parsers
 (:func:`positive_int`, :func:`positive_seconds`) are ``argparse`` types.
 
 Checked: every ``module:function`` callable of a solver set imports and is
-callable (:func:`check_callables`); ``--windows`` parses, is not empty and
+callable (:func:`check_callables`); no scenario is given twice
+(:func:`check_scenarios_distinct`); ``--windows`` parses, is not empty and
 lies within every scenario's recorded windows (:func:`parse_windows`,
 :func:`check_windows`); the output folder can be created and written
 (:func:`check_output_folder`, which probes it with a file it removes again).
@@ -30,6 +31,7 @@ __all__ = [
     "InputError",
     "check_callables",
     "check_output_folder",
+    "check_scenarios_distinct",
     "check_windows",
     "parse_windows",
     "positive_int",
@@ -113,6 +115,24 @@ def check_windows(windows: Sequence[int], scenarios: Sequence[Scenario], flag: s
                 f"{flag}: window {past[0]} is out of range for scenario {sc.name!r}, "
                 f"which records windows 0 to {sc.run.windows - 1} (run.windows = {sc.run.windows})"
             )
+
+
+def check_scenarios_distinct(scenarios: Sequence[Scenario], flag: str = "--scenario") -> None:
+    """No two scenarios of a run share a name: each writes the folder ``<out>/<name>``.
+
+    ``--scenario all --scenario nominal`` and two files with the same ``name``
+    would write one folder twice, the second run erasing the first's rows.
+    """
+    seen: dict[str, Scenario] = {}
+    for sc in scenarios:
+        if sc.name in seen:
+            first = seen[sc.name]
+            where = f"{first.source} and {sc.source}" if first.source != sc.source else sc.source
+            raise InputError(
+                f"{flag}: scenario {sc.name!r} is given twice ({where}): "
+                "both would write the same folder"
+            )
+        seen[sc.name] = sc
 
 
 # ------------------------------------------------------------------ solver set
