@@ -426,7 +426,7 @@ def test_a_disk_full_on_the_final_tables_keeps_every_row_in_the_journal(
 
 
 class _FillingFile:
-    """A text file that accepts ``rows`` more writes, then fails like a full disk."""
+    """A text file that accepts ``rows`` more writes, then writes half a row and fails like a full disk."""
 
     def __init__(self, fh, rows: int) -> None:
         self.fh, self.left = fh, rows
@@ -435,12 +435,17 @@ class _FillingFile:
         import errno
 
         if self.left <= 0:
+            self.fh.write(text[: len(text) // 2])  # a torn line reaches the disk
+            self.fh.flush()
             raise OSError(errno.ENOSPC, "No space left on device")
         self.left -= 1
         return self.fh.write(text)
 
     def flush(self) -> None:
         self.fh.flush()
+
+    def fileno(self) -> int:
+        return self.fh.fileno()
 
     def close(self) -> None:
         self.fh.close()
@@ -465,7 +470,8 @@ def test_a_disk_full_mid_run_stops_with_the_finished_rows_kept(tmp_path, capsys,
     path = out / "tiny" / "windows.partial.csv"
     assert f"cannot write {path}: No space left on device" in err
     kept = pd.read_csv(path)
-    assert list(kept["window"]) == [0, 1, 2] and kept["success"].all()
+    assert list(kept["window"]) == [0, 1, 2] and kept["success"].all()  # the torn line is cut
+    assert path.read_text().endswith("\n")
     assert not (out / "tiny" / "windows.csv").exists()
     # space again: the run resumes at window 3
     monkeypatch.undo()

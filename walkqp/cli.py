@@ -73,8 +73,6 @@ QUICK = {"windows": "120:150", "repeat": 1}
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from walkqp.bench.environment import pin_threads, write_environment
     from walkqp.bench.files import OutputWriteError
     from walkqp.bench.plan import RunConfig, expand
@@ -250,8 +248,6 @@ def _summary_text(summary) -> str:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from walkqp.bench.files import OutputWriteError
     from walkqp.report import write_report
 
@@ -269,8 +265,6 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_scale(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from walkqp.bench.files import OutputWriteError
     from walkqp.bench.preflight import (
         InputError,

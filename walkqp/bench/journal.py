@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -59,8 +60,11 @@ class Journal:
         ------
         OutputWriteError
             The row could not be written (disk full...): the rows before it
-            are in the file, this one is not recorded.
+            are in the file, this one is not recorded, and the file is cut
+            back to its last whole row (a torn line would read as a row of
+            missing values on ``--resume``).  The journal is closed.
         """
+        size = os.fstat(self._fh.fileno()).st_size  # every earlier row is flushed
         try:
             self._writer.writerow(
                 [
@@ -70,11 +74,16 @@ class Journal:
             )
             self._fh.flush()
         except OSError as exc:
+            self.close()
+            try:
+                os.truncate(self.path, size)
+            except OSError:
+                pass
             raise OutputWriteError(self.path, exc) from exc
         self.rows.append(row)
 
     def close(self) -> None:
-        """Close the file; a failing final flush (the row that failed in :meth:`add`) is dropped."""
+        """Close the file (idempotent); a failing final flush (the row :meth:`add` could not write) is dropped."""
         try:
             self._fh.close()
         except OSError:
