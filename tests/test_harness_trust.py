@@ -162,6 +162,7 @@ def test_a_lying_adapter_fails_the_time_limit_and_is_flagged(tmp_path, monkeypat
     sset = solver_set(
         tmp_path,
         QUADPROG
+        + '[[solver]]\nbackend = "walkqp"\nvariants = ["guess"]\n'  # in process
         + '[[solver]]\nbackend = "fake_liar"\ncallable = "fake_backends:lying"\nvariants = ["cold"]\n'
         + '[[solver]]\nbackend = "fake_slow"\ncallable = "fake_backends:slow"\nvariants = ["cold"]\n',
     )
@@ -171,7 +172,7 @@ def test_a_lying_adapter_fails_the_time_limit_and_is_flagged(tmp_path, monkeypat
     df = pd.read_csv(out / "tiny" / "windows.csv")
     df["time_flag"] = df["time_flag"].astype(object).fillna("")
     by = {b: g for b, g in df.groupby("backend")}
-    liar, slow, honest = by["fake_liar"], by["fake_slow"], by["quadprog"]
+    liar, slow = by["fake_liar"], by["fake_slow"]
     assert len(liar) == 2 and set(liar["status"]) == {"time_limit"} and not liar["success"].any()
     assert (
         (liar["found"]).all() and (liar["objective_error"] < 1e-9).all()
@@ -181,9 +182,11 @@ def test_a_lying_adapter_fails_the_time_limit_and_is_flagged(tmp_path, monkeypat
     assert liar["reason"].str.contains("by the harness clock").all()
     # slow but honest: the same time-limit failure, no flag
     assert set(slow["status"]) == {"time_limit"} and set(slow["time_flag"]) == {""}
-    # an honest backend is neither failed nor flagged, and the harness saw at least its solve
-    assert honest["success"].all() and set(honest["time_flag"]) == {""}
-    assert (honest["harness_s"] >= honest["time_median_s"]).all()
+    # honest backends, in a worker and in process, are neither failed nor flagged, and the
+    # harness saw at least their solve
+    for honest in (by["quadprog"], by["walkqp"]):
+        assert honest["success"].all() and set(honest["time_flag"]) == {""}
+        assert (honest["harness_s"] >= honest["time_median_s"]).all()
     summary = pd.read_csv(out / "tiny" / "summary.csv")
     assert "harness_median_s" in summary.columns
     q = summary[summary["backend"] == "quadprog"].iloc[0]
@@ -293,12 +296,26 @@ def test_a_scenario_file_that_is_not_toml_is_refused(tmp_path, capsys, content, 
     assert_refused(code, capsys, out, str(scen), why)
 
 
-def test_a_solver_set_that_is_not_toml_is_refused(tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("content", "why"),
+    [
+        ("[[solver]\nbackend = 1\n", "not valid TOML"),
+        (b"\xff\xfe\x00binary", "not a text (UTF-8) file"),
+        ("folder", "cannot be read"),
+    ],
+    ids=["syntax", "binary", "a folder"],
+)
+def test_a_solver_set_that_is_not_toml_is_refused(tmp_path, capsys, content, why):
     sset = tmp_path / "set.toml"
-    sset.write_text("[[solver]\nbackend = 1\n")
+    if content == "folder":
+        sset.mkdir()
+    elif isinstance(content, bytes):
+        sset.write_bytes(content)
+    else:
+        sset.write_text(content)
     out = tmp_path / "res"
     code = main(run_args(tiny_scenario(tmp_path), sset, out))
-    assert_refused(code, capsys, out, str(sset), "not valid TOML")
+    assert_refused(code, capsys, out, str(sset), why)
 
 
 def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path, capsys, monkeypatch):
