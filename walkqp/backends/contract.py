@@ -53,7 +53,9 @@ catch-everything / NaN-check / ``wall_s`` part of the contract around a
 
 Timings
 -------
-``wall_s`` is the whole adapter call.  ``solve_s`` is measured with
+The runner does not rely on them alone: it times every ``solve`` call itself
+(``harness_s``, :mod:`walkqp.backends.harness`) and applies time limits to
+the slower clock.  ``wall_s`` is the whole adapter call.  ``solve_s`` is measured with
 ``perf_counter`` around the solver call only and ``build_s`` is the problem
 build / conversion time:
 
@@ -119,6 +121,9 @@ class SolveOutcome:
         ``G``), or None.
     reason : error text for failed rows.
     info : free-form extras (raw status, setup flags, timing split, ...).
+    harness_s : the caller's own clock around the ``solve`` call
+        (:mod:`walkqp.backends.harness`), set by the runner after the call,
+        never by the adapter (whatever an adapter puts there is overwritten).
     """
 
     x: np.ndarray | None
@@ -135,6 +140,7 @@ class SolveOutcome:
     working_set: np.ndarray | None
     reason: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+    harness_s: float = math.nan
 
     @classmethod
     def failure(

@@ -1,8 +1,13 @@
 """One row per solve (``windows.csv``) and the summary per combination (``summary.csv``).
 
-A row keeps the median and the minimum of the repeats' solve times; a solve
-slower than the time limit is a failure even when it found the solution
-(qpbenchmark's runtime rule).
+A row keeps the median and the minimum of the repeats' solve times, as the
+adapter reports them, and the median of the harness's own clock around each
+call (``harness_s``, :mod:`walkqp.backends.harness`).  A solve slower than
+the time limit is a failure even when it found the solution (qpbenchmark's
+runtime rule), slower by either clock: the rule is applied to the median over
+repeats of ``max(solve_s, harness_s)``.  ``time_flag`` says when the adapter's
+own account of the call is far below the harness's (its time columns are not
+to be trusted).
 """
 
 from __future__ import annotations
@@ -13,6 +18,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from walkqp.backends.harness import (
+    busy_time,
+    claimed_time,
+    limit_time,
+    median_finite,
+    time_flag,
+)
 from walkqp.bench.metrics import evaluate
 from walkqp.bench.plan import Combination
 from walkqp.mpc.qp import WindowQP
@@ -46,6 +58,9 @@ COLUMNS = [
     "round",
     "window_build_s",
     "step_s",
+    # the harness clock (walkqp.backends.harness): kept together, at the end
+    "harness_s",
+    "time_flag",
 ]
 
 
@@ -67,6 +82,7 @@ SUMMARY_COLUMNS = [
     "window_build_median_s",
     "step_median_s",
     "step_p99_s",
+    "harness_median_s",
 ]
 
 
@@ -99,13 +115,19 @@ def make_row(
 ) -> dict[str, Any]:
     """One table row from the repeated outcomes of a window (the last is kept).
 
+    A solve whose median time ``median_r max(solve_s_r, harness_s_r)`` over
+    the repeats r exceeds ``time_limit`` is not a success (qpbenchmark's
+    runtime rule), even if the backend found the solution: its status becomes
+    ``time_limit`` and the reason says how long it took and by which clock.
+    ``harness_s`` is the median of the harness clock; ``time_flag`` is
+    :func:`walkqp.backends.harness.time_flag` of the medians of the adapter's
+    own account (:func:`~walkqp.backends.harness.claimed_time`) and of the
+    harness clock less the thread's run-queue wait
+    (:func:`~walkqp.backends.harness.busy_time`).
+
     ``window_build_s`` is the time to build the window this backend consumes
     from the new state (:mod:`walkqp.bench.buildtime`); ``step_s`` =
     ``window_build_s`` + the median solve time is the controller's step.
-
-    A solve whose median time exceeds ``time_limit`` is not a success
-    (qpbenchmark's runtime rule), even if the backend found the solution: its
-    status becomes ``time_limit`` and the reason says how long it took.
     """
     out = outs[-1]
     m = evaluate(qp, out, ref_x, settings_profile=combo.settings) if out.x is not None else None
@@ -113,11 +135,17 @@ def make_row(
     times = [o.solve_s for o in outs]
     status, success = out.status, bool(m.success) if m is not None else False
     t_med = _median(times)
-    if out.found and math.isfinite(t_med) and t_med > time_limit:
+    h_med = median_finite([getattr(o, "harness_s", math.nan) for o in outs])
+    t_lim = median_finite([limit_time(o) for o in outs])
+    flag = time_flag(
+        median_finite([claimed_time(o) for o in outs]), median_finite([busy_time(o) for o in outs])
+    )
+    if out.found and math.isfinite(t_lim) and t_lim > time_limit:
+        clock = "" if t_lim == t_med else ", by the harness clock"
         reason = "; ".join(
             r
             for r in (
-                f"solved in {t_med:.3g} s, over the {time_limit:g} s time limit ({status})",
+                f"solved in {t_lim:.3g} s{clock}, over the {time_limit:g} s time limit ({status})",
                 reason,
             )
             if r
@@ -155,6 +183,8 @@ def make_row(
         "round": int(round_),
         "window_build_s": float(window_build_s),
         "step_s": float(window_build_s) + t_med,
+        "harness_s": h_med,
+        "time_flag": flag,
     }
 
 
@@ -166,7 +196,8 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
     :data:`SHGEOM_SHIFT_S`, a failed window counting as ``time_limit`` (as
     qpbenchmark counts failures at its time limit).  Median, p95 and max are
     over the successful windows (every round of a timed backend: ``rounds``
-    says how many), as are the step statistics (``window_build_s`` + solve).
+    says how many), as are the step statistics (``window_build_s`` + solve)
+    and ``harness_median_s``, the median of the rows' harness clock.
     """
     rows = []
     if df.empty:
@@ -206,6 +237,15 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
                 "window_build_median_s": float(build.median()) if build.notna().any() else math.nan,
                 "step_median_s": float(step.median()) if step.notna().any() else math.nan,
                 "step_p99_s": float(step.quantile(0.99)) if step.notna().any() else math.nan,
+                "harness_median_s": _harness_median(ok),
             }
         )
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def _harness_median(ok: pd.DataFrame) -> float:
+    """Median harness time of the successful rows (NaN for tables without the column)."""
+    if "harness_s" not in ok:
+        return math.nan
+    h = pd.to_numeric(ok["harness_s"], errors="coerce").dropna()
+    return float(h.median()) if len(h) else math.nan
