@@ -303,3 +303,16 @@ def test_report_draws_the_push_map_and_the_horizon_figure(tmp_path):
     side = bound[bound["pushes.0.velocity.angle_deg"] == 90.0]["largest_recovered"]
     assert (fwd == 0.3).all() and (side == 0.1).all()
     assert "same host" in (tmp_path / "report.md").read_text()
+
+
+def test_the_sweep_checker_names_what_is_missing(tmp_path):
+    from walkqp.studies import sweep_report
+
+    assert sweep_report.check(tmp_path / "none") == [f"{tmp_path / 'none'}: no such sweep folder"]
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "rows.csv").write_text("budget,backend\nnone,walkqp\n")
+    problems = sweep_report.check(folder)
+    assert any("rows.csv: missing column(s)" in p for p in problems)
+    assert any("sweep.json" in p for p in problems)
+    assert any("report.md: missing" in p for p in problems)

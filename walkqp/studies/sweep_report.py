@@ -32,7 +32,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from walkqp.bench.files import atomic_write, write_csv, write_text
-from walkqp.studies.sweep import SweepSpec
+from walkqp.studies.sweep import ROW_COLUMNS, SweepSpec
 
 TIME_NOTE = (
     "Times are compared only between rows of the same host and environment (same `env_id`): "
@@ -251,8 +251,6 @@ def write_report(folder: Path, table: pd.DataFrame, spec: SweepSpec | None = Non
     if spec is not None:
         axis_keys = [a.key for a in spec.axes]
     else:  # rebuilt from the rows alone: the axis columns are those that are not row columns
-        from walkqp.studies.sweep import ROW_COLUMNS
-
         axis_keys = [c for c in table.columns if c not in ROW_COLUMNS]
     name = spec.name if spec is not None else folder.name
     lines = [f"# Sweep `{name}`", ""]
@@ -459,3 +457,53 @@ __all__: list[str] = [
     "polar_axes",
     "load_rows",
 ]
+
+
+def check(folder: str | Path) -> list[str]:
+    """Problems of a sweep's output folder (what CI checks): tables, report, figures.
+
+    ``rows.csv`` must hold :data:`walkqp.studies.sweep.ROW_COLUMNS` and at
+    least one row, ``sweep.json`` must parse, and ``report.md`` must exist
+    with every figure it links present and a readable PNG.
+    """
+    import json
+
+    from walkqp.report.verify import check_csv, check_markdown
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        return [f"{folder}: no such sweep folder"]
+    problems = check_csv(folder / "rows.csv", ROW_COLUMNS, f"{folder.name}/rows.csv")
+    try:
+        json.loads((folder / "sweep.json").read_text())
+    except (OSError, ValueError) as exc:
+        problems.append(f"{folder.name}/sweep.json: {exc}")
+    md = folder / "report.md"
+    if not md.is_file():
+        problems.append(f"{folder.name}/report.md: missing")
+    else:
+        problems += check_markdown(folder, md)
+        if not any(folder.glob("*.png")):
+            problems.append(f"{folder.name}: no figure")
+    return problems
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m walkqp.studies.sweep_report --check FOLDER``: 0 if the folder is complete."""
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m walkqp.studies.sweep_report", description="Check a sweep's output (CI)."
+    )
+    p.add_argument("--check", required=True, metavar="FOLDER", help="a sweep output folder")
+    a = p.parse_args(argv)
+    problems = check(a.check)
+    for line in problems:
+        print(line)
+    if not problems:
+        print(f"{a.check}: OK")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
