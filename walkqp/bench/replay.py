@@ -108,14 +108,39 @@ def replay(
     before = _window_before(ro, records[0].qp.index) if records else None
     indices = [w.qp.index for w in records]
 
+    # the timed workers stay up across rounds (reset at the start of each): a worker's
+    # start-up costs about a second, which three rounds of a dozen combinations would repeat
+    kept: dict[tuple[str, str, str], Any] = {}
+
     def run(
-        group: list[Combination], round_: int, build: dict[str, dict[int, float]], cpus: Any
+        group: list[Combination],
+        round_: int,
+        build: dict[str, dict[int, float]],
+        cpus: Any,
+        keep: bool = False,
     ) -> None:
         chains: list[_Chain] = []
         try:
             for combo in group:
+                runner = None
+                if keep:
+                    runner = kept.get(combo.key)
+                    if runner is None:
+                        runner = kept[combo.key] = open_adapter(combo, cfg, cpus)
                 chains.append(
-                    _Chain(ro, combo, cfg, sc.name, journal.done, add, skip, round_, build, cpus)
+                    _Chain(
+                        ro,
+                        combo,
+                        cfg,
+                        sc.name,
+                        journal.done,
+                        add,
+                        skip,
+                        round_,
+                        build,
+                        cpus,
+                        runner,
+                    )  # fmt: skip
                 )
             for ch in chains:
                 ch.prime(before)
@@ -124,7 +149,8 @@ def replay(
                     ch.step(w)
         finally:
             for ch in chains:
-                ch.close()
+                if not keep:
+                    ch.close()
 
     try:
         if timed:
@@ -132,7 +158,7 @@ def replay(
                 for r in range(rounds):
                     build = time_builds(ro, indices, cfg.repeat)
                     for b in round_order(timed, r):
-                        run(groups[b], r, build, worker_cpus)
+                        run(groups[b], r, build, worker_cpus, keep=True)
         if untimed:
             build = time_builds(ro, indices, cfg.repeat)
             if cfg.jobs <= 1:
@@ -145,6 +171,8 @@ def replay(
                     for f in [pool.submit(run, groups[b], 0, build, None) for b in untimed]:
                         f.result()
     finally:
+        for runner in kept.values():
+            runner.close()
         if bar is not None:
             bar.close()
 
@@ -189,12 +217,14 @@ class _Chain:
         round_: int = 0,
         build: dict[str, dict[int, float]] | None = None,
         cpus: set[int] | None = None,
+        runner: Any = None,
     ) -> None:
         self.combo, self.cfg, self.sc_name = combo, cfg, sc_name
         self.done, self.add, self.skip = done, add, skip
         self.round = round_
         self.build = (build or {}).get(build_path(combo.backend), {})
-        self.runner = open_adapter(combo, cfg, cpus)
+        # a runner handed in (a timed worker kept across rounds) is reset here, closed by its owner
+        self.runner = runner if runner is not None else open_adapter(combo, cfg, cpus)
         self.runner.reset()
         self.prev: Any = None
         self.prev_qp: WindowQP | None = None
