@@ -98,7 +98,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ValueError:
         _err(f"--windows: cannot parse {args.windows!r} (use e.g. 0:100 or 120,132)")
         return EXIT_BAD_INPUT
+    from walkqp.backends.budget import BudgetError, parse_budgets
+
+    try:
+        budgets = parse_budgets(args.budget) if args.budget else []
+    except BudgetError as exc:
+        _err(f"--budget: {exc}")
+        return EXIT_BAD_INPUT
+    if budgets and args.mode != "closed-loop":
+        _err(
+            "--budget applies to --mode closed-loop (a budget acts on what the controller applies)"
+        )
+        return EXIT_BAD_INPUT
     cfg = RunConfig(
+        budgets=tuple(budgets),
         settings=tuple(settings),
         repeat=args.repeat if args.repeat is not None else (QUICK["repeat"] if args.quick else 5),
         windows=windows,
@@ -245,6 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mode", choices=("replay", "closed-loop"), default="replay")
     r.add_argument(
         "--time-limit", type=float, default=1.0, help="per-solve time limit in seconds (default 1)"
+    )
+    r.add_argument(
+        "--budget",
+        action="append",
+        help="closed loop: per-step solver budget, iterations:K or time:SECONDS or none, "
+        "repeatable or a list (iterations:1,2,3,5,10,inf); each combination runs once per budget",
     )
     r.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     r.add_argument(

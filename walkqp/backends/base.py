@@ -12,11 +12,12 @@ import time
 import warnings
 from typing import Any
 
+from walkqp.backends.budget import NO_BUDGET, Budget, budget_settings
 from walkqp.backends.contract import SolveOutcome, sanitize_outcome
 from walkqp.backends.settings import solver_settings
 from walkqp.mpc.qp import WindowQP
 
-_RESERVED_KEYS = ("settings_profile", "time_limit")
+_RESERVED_KEYS = ("settings_profile", "time_limit", "budget")
 
 
 class BaseAdapter:
@@ -26,7 +27,11 @@ class BaseAdapter:
     and, if they keep state, ``reset`` and ``commit``.  ``settings`` is the
     dict a factory receives: the reserved keys ``settings_profile`` and
     ``time_limit`` plus extra settings; ``adapter_keys`` names extra settings
-    consumed by the adapter itself rather than passed to the solver.
+    consumed by the adapter itself rather than passed to the solver.  The
+    reserved key ``budget`` (a :class:`walkqp.backends.budget.Budget`) becomes
+    the backend's native limit (:data:`walkqp.backends.budget.BUDGET_OPTIONS`):
+    a time budget T lowers the per-solve time limit to T, an iteration budget
+    sets the backend's iteration option (explicit extra settings win).
     """
 
     adapter_keys: tuple[str, ...] = ()
@@ -38,7 +43,14 @@ class BaseAdapter:
         self.settings_profile = str(settings.get("settings_profile", "default"))
         tl = settings.get("time_limit")
         self.time_limit: float | None = None if tl is None else float(tl)
+        budget = settings.get("budget")
+        self.budget: Budget = budget if isinstance(budget, Budget) else NO_BUDGET
+        native = budget_settings(backend, self.budget)
+        if "time_limit" in native:
+            t = float(native.pop("time_limit"))
+            self.time_limit = t if self.time_limit is None else min(self.time_limit, t)
         extra = {k: v for k, v in settings.items() if k not in _RESERVED_KEYS}
+        extra = {**native, **extra}
         self.adapter_options = {k: extra.pop(k) for k in list(extra) if k in self.adapter_keys}
         self.solver_kwargs = solver_settings(backend, self.settings_profile, self.time_limit, extra)
 

@@ -84,6 +84,10 @@ class QpmadHotAdapter(BaseAdapter):
             out = SolveOutcome.failure(classify_status(raw), raw, solve_s=solve_s)
             out.build_s, out.iterations = build_s, iters
             out.info["raw_status"] = raw
+            if status == pq.ReturnStatus.MAXIMAL_NUMBER_OF_ITERATIONS:
+                # stopped by max_iter: x holds the dual method's last iterate, the
+                # minimum on the constraints added so far (it may violate the others)
+                out.x = x
             return out
         dual = self._solver.get_inequality_dual()
         idx = np.asarray(dual.indices, dtype=int)

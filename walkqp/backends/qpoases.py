@@ -695,6 +695,14 @@ class QpoasesAdapter(BaseAdapter):
                 status, f"qpOASES: {info['raw_status']} ({code})", solve_s=solve_s
             )
             out.build_s, out.iterations, out.info = build_s, int(used), info
+            if status in ("iteration_limit", "timeout"):
+                # stopped by nWSR or cputime: the homotopy's current point, optimal
+                # for an intermediate QP between the previous and this window's data
+                try:
+                    x_slot = np.asarray(ns.solver.get_primal(), dtype=float)
+                    out.x = x_slot[ns.var_slot]
+                except Exception as exc:  # noqa: BLE001 - no iterate to hand on
+                    info["iterate_error"] = f"{type(exc).__name__}: {exc}"
             return out
         x_slot = np.asarray(ns.solver.get_primal(), dtype=float)
         dual = np.asarray(ns.solver.get_dual(), dtype=float)[n:]

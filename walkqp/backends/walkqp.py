@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from walkqp.backends.budget import Budget, budget_settings
 from walkqp.backends.contract import SolveOutcome
 from walkqp.mpc.closedloop import quadprog_solver
 from walkqp.mpc.qp import WindowQP
@@ -188,12 +189,22 @@ class HomegrownAdapter:
 def make_adapter(variant: str, settings: dict[str, Any] | None = None) -> HomegrownAdapter:
     """Factory registered as backend ``walkqp`` (see :mod:`walkqp.backends`).
 
-    ``settings`` may hold ``settings_profile`` and ``time_limit`` (the
-    registry's reserved keys), ``max_iter`` and the solver tolerances
-    ``feas_tol``, ``dual_tol``, ``dep_tol``.
+    ``settings`` may hold ``settings_profile``, ``time_limit`` and ``budget``
+    (the registry's reserved keys), ``max_iter`` and the solver tolerances
+    ``feas_tol``, ``dual_tol``, ``dep_tol``.  A budget sets ``max_iter`` = K
+    (iterations) or lowers ``time_limit`` to T (time): stopped by it, the
+    solver returns its current iterate, feasible by construction (III-D), with
+    status ``iteration_limit`` / ``time_limit`` and its working set, the
+    estimate the ``guess`` variant slides on to the next window (III-C).
     """
     opts = dict(settings or {})
     profile = opts.pop("settings_profile", None) or "high_accuracy"
+    budget = opts.pop("budget", None)
+    native = budget_settings("walkqp", budget) if isinstance(budget, Budget) else {}
+    if "time_limit" in native:
+        t = native.pop("time_limit")
+        opts["time_limit"] = t if opts.get("time_limit") is None else min(opts["time_limit"], t)
+    opts.update(native)
     if opts.get("time_limit") is None:
         opts.pop("time_limit", None)
     return HomegrownAdapter(variant, opts, profile)

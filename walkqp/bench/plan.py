@@ -38,6 +38,9 @@ class RunConfig:
     progress: bool = True
     isolate: bool = True
     jobs: int = 1
+    #: closed loop: per-step budgets (walkqp.backends.budget.Budget), each run
+    #: for every combination; empty = no budget (a failed solve ends the rollout)
+    budgets: Sequence[Any] = ()
 
 
 def expand(solver_set: SolverSet, settings: Iterable[str]) -> tuple[list[Combination], list[str]]:

@@ -4,7 +4,8 @@ Closed-loop mode: each combination drives its own rollout (its solution is
 applied, the state it produces is the next window's state, pushes happen as
 the scenario says); rows are as in replay, with the objective error measured
 against an exact solve of that same window, plus one rollout summary per
-combination (see :func:`closed_loop`).
+combination (see :func:`closed_loop`); with per-step budgets, one rollout per
+combination and budget (:mod:`walkqp.bench.budgeted`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from walkqp.backends.budget import NO_BUDGET, Budget, enforcement
+from walkqp.bench.budgeted import carried, choose_applied, step_fields, zmp_violations
 from walkqp.bench.journal import Journal
 from walkqp.bench.plan import Combination, RunConfig
 from walkqp.bench.progress import _progress
@@ -28,7 +31,7 @@ from walkqp.mpc.scenario import Scenario
 
 @dataclass
 class RolloutSummary:
-    """One closed-loop rollout of one combination."""
+    """One closed-loop rollout of one combination (under one budget)."""
 
     backend: str
     variant: str
@@ -39,41 +42,110 @@ class RolloutSummary:
     failure_reason: str
     max_zmp_violation_m: float
     max_com_deviation_m: float
+    budget: str = "none"
+    budget_enforced: str = "none"
+    fell: bool = False
+    steps_solution: int = 0
+    steps_iterate: int = 0
+    steps_fallback: int = 0
+    budget_hits: int = 0
+    budget_ignored: int = 0
+    max_zmp_violation_applied_m: float = math.nan
+    max_zmp_violation_plan_m: float = math.nan
+    max_objective_gap_applied: float = math.nan
+
+
+def _budgeted(combo: Combination, budget: Budget) -> Combination:
+    if not budget.active:
+        return combo
+    return Combination(
+        combo.backend, combo.variant, combo.settings, {**combo.extra, "budget": budget}
+    )
 
 
 def closed_loop(
     sc: Scenario, ro_ref: Rollout, combos: Sequence[Combination], cfg: RunConfig, journal: Journal
 ) -> list[RolloutSummary]:
-    """Each combination drives its own rollout (``--mode closed-loop``).
+    """Each combination drives its own rollout (``--mode closed-loop``), under each budget.
 
     The violation is measured on the applied trajectory: the largest distance
     of the ZMP outside the support polygon at every control period, and on
     each window's predicted samples (the rows' zmp_violation_m).  The CoM
     deviation is against the reference rollout at the same times.
+
+    With budgets (``cfg.budgets``, :class:`walkqp.backends.budget.Budget`)
+    every combination runs once per budget, the adapter getting it through
+    its native option; a solve stopped by it never ends the rollout: the
+    controller applies the solution, the iterate or the fallback
+    (:func:`walkqp.bench.budgeted.choose_applied`) and carries it on to the
+    next window.  Without a budget a failed solve ends the rollout, as
+    before.  The rows of a rollout are written once it ends (their CoM
+    deviation needs its trajectory).
     """
     summaries = []
     ref_com = np.column_stack([ro_ref.trajectory["com_x"], ro_ref.trajectory["com_y"]])
-    bar = _progress(sc.run.windows * len(combos), f"{sc.name} (closed loop)", cfg.progress)
-    for combo in combos:
+    budgets: list[Budget] = list(cfg.budgets) or [NO_BUDGET]
+    runs = [(b, c) for b in budgets for c in combos]
+    bar = _progress(sc.run.windows * len(runs), f"{sc.name} (closed loop)", cfg.progress)
+    for budget, combo0 in runs:
+        combo = _budgeted(combo0, budget)
         runner = open_adapter(combo, cfg)
-        state = {"prev": None, "prev_qp": None}
+        state: dict[str, Any] = {"prev": None, "prev_qp": None, "plan": None, "plan_qp": None}
+        rows: list[dict[str, Any]] = []
+        steps: list[dict[str, Any]] = []  # budget fields of every step, settling included
 
         def solve(
-            qp: WindowQP, _combo: Combination = combo, _runner: Any = runner, _state: dict = state
+            qp: WindowQP,
+            _combo: Combination = combo,
+            _runner: Any = runner,
+            _state: dict = state,
+            _budget: Budget = budget,
+            _rows: list = rows,
+            _steps: list = steps,
         ) -> StepResult:
             outs = _runner.solve_many(
                 qp, _state["prev"], _state["prev_qp"], cfg.repeat, cfg.repeat_budget_s
             )
             out = outs[-1]
             _runner.commit(qp, out)
-            _state["prev"], _state["prev_qp"] = (out, qp) if out.found else (None, None)
+            if not _budget.active:
+                _state["prev"], _state["prev_qp"] = (out, qp) if out.found else (None, None)
+                ap = None
+            else:
+                ap = choose_applied(
+                    qp, out, _budget, _combo.backend, _state["plan"], _state["plan_qp"]
+                )
+                _state["prev"], _state["prev_qp"] = carried(out, ap), qp
+                _state["plan"], _state["plan_qp"] = ap.x, qp
+            if ap is not None and qp.index < 0:  # settling: counted in the summary, no row
+                _steps.append(step_fields(qp, ap, _budget, None))
             if qp.index >= 0:
                 ref = quadprog_solver(qp)
-                journal.add(
-                    make_row(sc.name, qp, _combo, outs, ref.x, "closed-loop", "", cfg.time_limit)
+                fields = note = None
+                if ap is not None:
+                    fields, note = step_fields(qp, ap, _budget, ref.x), ap.message
+                    _steps.append(fields)
+                elif out.found and out.x is not None:
+                    fields = {"applied": "solution"}
+                    fields.update(zip(("zmp_violation_applied_m", "zmp_violation_plan_m"),
+                                      zmp_violations(qp, np.asarray(out.x, float)), strict=True))  # fmt: skip
+                _rows.append(
+                    make_row(
+                        sc.name,
+                        qp,
+                        _combo,
+                        outs,
+                        ref.x,
+                        "closed-loop",
+                        note or "",
+                        cfg.time_limit,
+                        fields,
+                    )  # fmt: skip
                 )
                 if bar is not None:
                     bar.update(1)
+            if ap is not None:
+                return StepResult(ap.x, "optimal", out.working_set)
             if not out.found or out.x is None:
                 return StepResult(
                     None, "failed" if out.status == "optimal" else out.status, None, out.reason
@@ -95,6 +167,12 @@ def closed_loop(
         com = np.column_stack([tr["com_x"], tr["com_y"]])
         n = min(len(com), len(ref_com))
         dev = float(np.max(np.linalg.norm(com[:n] - ref_com[:n], axis=1))) if n else math.nan
+        settle = sc.settle_windows
+        for r in rows:
+            i = settle + int(r["window"])
+            if i < n:
+                r["com_deviation_m"] = float(np.linalg.norm(com[i] - ref_com[i]))
+            journal.add(r)
         first_fail = next(
             (
                 w.qp.index if w.qp is not None else i
@@ -114,8 +192,34 @@ def closed_loop(
                 ro.message,
                 viol,
                 dev,
+                **_budget_summary(steps, budget, combo.backend, ro.status),
             )
         )
     if bar is not None:
         bar.close()
     return summaries
+
+
+def _budget_summary(
+    rows: list[dict[str, Any]], budget: Budget, backend: str, status: str
+) -> dict[str, Any]:
+    """The budget fields of a rollout summary from its steps (settling windows included)."""
+
+    def biggest(col: str) -> float:
+        vals = [float(r[col]) for r in rows if math.isfinite(float(r[col]))]
+        return max(vals) if vals else math.nan
+
+    applied = [r["applied"] for r in rows]
+    return {
+        "budget": budget.label,
+        "budget_enforced": enforcement(backend, budget),
+        "fell": status == "fall",
+        "steps_solution": applied.count("solution"),
+        "steps_iterate": applied.count("iterate"),
+        "steps_fallback": applied.count("fallback"),
+        "budget_hits": sum(bool(r["budget_hit"]) for r in rows),
+        "budget_ignored": sum(bool(r["budget_ignored"]) for r in rows),
+        "max_zmp_violation_applied_m": biggest("zmp_violation_applied_m"),
+        "max_zmp_violation_plan_m": biggest("zmp_violation_plan_m"),
+        "max_objective_gap_applied": biggest("objective_gap_applied"),
+    }

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from walkqp.bench.budgeted import BUDGET_COLUMNS, BUDGET_DEFAULTS
 from walkqp.bench.metrics import evaluate
 from walkqp.bench.plan import Combination
 from walkqp.mpc.qp import WindowQP
@@ -42,6 +43,8 @@ COLUMNS = [
     "mode",
     "repeats",
     "reason",
+    # real-time budgets (walkqp.bench.budgeted): what the controller applied
+    *BUDGET_COLUMNS,
 ]
 
 
@@ -85,8 +88,12 @@ def make_row(
     mode: str,
     note: str = "",
     time_limit: float = math.inf,
+    budget_fields: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One table row from the repeated outcomes of a window (the last is kept).
+
+    ``budget_fields`` fills the budget columns (:data:`BUDGET_DEFAULTS` when
+    absent: no budget, nothing applied).
 
     A solve whose median time exceeds ``time_limit`` is not a success
     (qpbenchmark's runtime rule), even if the backend found the solution: its
@@ -137,6 +144,7 @@ def make_row(
         "mode": mode,
         "repeats": len(outs),
         "reason": reason,
+        **{**BUDGET_DEFAULTS, **(budget_fields or {})},
     }
 
 
@@ -152,7 +160,11 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
     rows = []
     if df.empty:
         return pd.DataFrame(columns=SUMMARY_COLUMNS)
-    for (b, v, s), g in df.groupby(["backend", "variant", "settings"], sort=False):
+    # closed loop under several budgets: one summary row per budget, too
+    by_budget = "budget" in df and df["budget"].nunique() > 1
+    keys = ["backend", "variant", "settings"] + (["budget"] if by_budget else [])
+    for key, g in df.groupby(keys, sort=False):
+        b, v, s = key[:3]
         ok = g[g["success"].astype(bool)]
         t_ok = ok["time_median_s"].astype(float)
         t_all = np.where(g["success"].astype(bool), g["time_median_s"].astype(float), time_limit)
@@ -175,6 +187,7 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
                 "iterations_mean": float(it.mean()) if it.notna().any() else math.nan,
                 "iterations_max": float(it.max()) if it.notna().any() else math.nan,
                 "objective_error_max": float(err.max()) if err.notna().any() else math.nan,
+                **({"budget": key[3]} if by_budget else {}),
             }
         )
-    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS + (["budget"] if by_budget else []))

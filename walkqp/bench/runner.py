@@ -72,26 +72,28 @@ def run_scenario(
             write_csv(folder / "rollouts.csv", pd.DataFrame([s.__dict__ for s in summaries]))
             for s in summaries:
                 if s.status != "complete":
+                    budget = f", budget {s.budget}" if s.budget != "none" else ""
                     messages.append(
-                        f"{sc.name}: {s.backend} ({s.variant}, {s.settings}) closed loop ended: {s.status} at window {s.first_failure}: {s.failure_reason}"
+                        f"{sc.name}: {s.backend} ({s.variant}, {s.settings}{budget}) closed loop ended: {s.status} at window {s.first_failure}: {s.failure_reason}"
                     )
         else:
             replay(sc, ro, combos, cfg, journal)
     finally:
         journal.close()
     df = pd.DataFrame(journal.rows, columns=COLUMNS)
-    df = df.sort_values(["backend", "variant", "settings", "window"], kind="stable").reset_index(
-        drop=True
-    )
+    df = df.sort_values(
+        ["backend", "variant", "settings", "budget", "window"], kind="stable"
+    ).reset_index(drop=True)
     summary = summarize(df, cfg.time_limit)
     write_csv(folder / "windows.csv", df)
     write_csv(folder / "summary.csv", summary)
     journal.path.unlink(missing_ok=True)
-    for (b, v, s), g in df.groupby(["backend", "variant", "settings"], sort=False):
+    for (b, v, s, bud), g in df.groupby(["backend", "variant", "settings", "budget"], sort=False):
         bad = g[~g["success"].astype(bool)]
         if len(bad):
             first = bad.iloc[0]
+            budget = f", budget {bud}" if bud != "none" else ""
             messages.append(
-                f"{sc.name}: {b} ({v}, {s}) failed on {len(bad)} of {len(g)} windows, first window {int(first['window'])}: {first['status']} {first['reason']}".rstrip()
+                f"{sc.name}: {b} ({v}, {s}{budget}) failed on {len(bad)} of {len(g)} windows, first window {int(first['window'])}: {first['status']} {first['reason']}".rstrip()
             )
     return df, summary, messages
