@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MPLBACKEND := Agg
 
-.PHONY: bench test lint quick closed-loop scale clean
+.PHONY: bench test lint quick closed-loop scale realtime clean
 
 $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,11 @@ closed-loop: $(STAMP)
 
 scale: $(STAMP)
 	$(BIN)/walkqp-bench scale --solvers quick --n 16,25,50,75,100,150,200 --windows 20 --out results $(OK1)
+
+# Real-time budgets in closed loop: every budget-capable backend x iteration budgets
+# 1, 2, 3, 5, 10, unlimited x perturbed, push-strong, variable-perturbed, two processes.
+realtime: $(STAMP)
+	$(BIN)/walkqp-bench realtime --out results/realtime --jobs 2
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

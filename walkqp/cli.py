@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 EXIT_OK, EXIT_FAILURES, EXIT_BAD_INPUT = 0, 1, 2
-SUBCOMMANDS = ("run", "list", "export", "report", "scale")
+SUBCOMMANDS = ("run", "list", "export", "report", "scale", "realtime")
 
 
 def _err(msg: str) -> None:
@@ -215,6 +215,14 @@ def cmd_scale(args: argparse.Namespace) -> int:
     return main_scale(Ns, args.solvers, settings, args.repeat, Path(args.out), args.windows)
 
 
+def cmd_realtime(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from walkqp.studies.realtime import main_realtime
+
+    return main_realtime(Path(args.out), quick=args.quick, jobs=args.jobs)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from walkqp.mpc.scenario import builtin_scenarios
 
@@ -297,6 +305,15 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--windows", type=int, default=40, help="windows per N")
     sc.add_argument("--out", default="results")
     sc.set_defaults(func=cmd_scale)
+    rt = sub.add_parser(
+        "realtime",
+        help="closed loop under iteration budgets 1, 2, 3, 5, 10, unlimited: what each solver "
+        "hands the controller when its budget ends",
+    )
+    rt.add_argument("--out", default="results/realtime")
+    rt.add_argument("--quick", action="store_true", help="CI: 10 windows, budgets 1 and unlimited")
+    rt.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
+    rt.set_defaults(func=cmd_realtime)
     sub.add_parser("list", help="scenarios, solver sets and installed backends").set_defaults(
         func=cmd_list
     )

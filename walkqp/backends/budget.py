@@ -147,12 +147,18 @@ def parse_budgets(specs: str | Iterable[str]) -> list[Budget]:
     return list(dict.fromkeys(out))
 
 
-def _native(iterations: str | None = None, time: bool = False) -> Callable[[Budget], dict]:
-    """The settings of a backend whose iteration option is ``iterations`` (None: none)."""
+def _native(
+    iterations: str | None = None, time: bool = False, offset: int = 0
+) -> Callable[[Budget], dict]:
+    """The settings of a backend whose iteration option is ``iterations`` (None: none).
+
+    ``offset`` is added to K where the option counts otherwise than the
+    iteration count the backend reports (qpmad: ``max_iter = m`` reports m + 1).
+    """
 
     def settings(b: Budget) -> dict[str, Any]:
         if b.kind == "iterations" and iterations is not None:
-            return {iterations: int(b.value)}
+            return {iterations: int(b.value) + offset}
         if b.kind == "time" and time:
             return {"time_limit": float(b.value)}
         return {}
@@ -168,7 +174,8 @@ BUDGET_OPTIONS: dict[str, Callable[[Budget], dict[str, Any]]] = {
     "walkqp": _native("max_iter", time=True),  # solve_active_set(max_iter, time_limit)
     "qpoases": _native("max_iter", time=True),  # nWSR and cputime
     "daqp": _native("iter_limit", time=True),
-    "pyqpmad": _native("max_iter"),  # SolverParameters.max_iter
+    # SolverParameters.max_iter; qpmad counts the unconstrained minimum as an iteration
+    "pyqpmad": _native("max_iter", offset=-1),
     "osqp": _native("max_iter", time=True),
     "proxqp": _native("max_iter"),  # Settings.max_iter (outer ALM iterations)
     "highs": _native("qp_iteration_limit", time=True),

@@ -64,7 +64,12 @@ def _budgeted(combo: Combination, budget: Budget) -> Combination:
 
 
 def closed_loop(
-    sc: Scenario, ro_ref: Rollout, combos: Sequence[Combination], cfg: RunConfig, journal: Journal
+    sc: Scenario,
+    ro_ref: Rollout,
+    combos: Sequence[Combination],
+    cfg: RunConfig,
+    journal: Journal,
+    keep: dict[tuple[str, str, str, str], dict[str, list]] | None = None,
 ) -> list[RolloutSummary]:
     """Each combination drives its own rollout (``--mode closed-loop``), under each budget.
 
@@ -78,13 +83,17 @@ def closed_loop(
     its native option; a solve stopped by it never ends the rollout: the
     controller applies the solution, the iterate or the fallback
     (:func:`walkqp.bench.budgeted.choose_applied`) and carries it on to the
-    next window.  Without a budget a failed solve ends the rollout, as
-    before.  The rows of a rollout are written once it ends (their CoM
-    deviation needs its trajectory).
+    next window; so it does under the budget ``none`` (unlimited: the
+    backend's own limits only) when it is one of ``cfg.budgets``.  Without
+    ``cfg.budgets`` a failed solve ends the rollout, as before.  The rows of a rollout are written once it ends (their CoM
+    deviation needs its trajectory).  ``keep``, when given, receives each
+    rollout's trajectory under the key (backend, variant, settings, budget).
     """
     summaries = []
     ref_com = np.column_stack([ro_ref.trajectory["com_x"], ro_ref.trajectory["com_y"]])
     budgets: list[Budget] = list(cfg.budgets) or [NO_BUDGET]
+    # with budgets (``none`` among them) the controller always applies what it has
+    policy = bool(cfg.budgets)
     runs = [(b, c) for b in budgets for c in combos]
     bar = _progress(sc.run.windows * len(runs), f"{sc.name} (closed loop)", cfg.progress)
     for budget, combo0 in runs:
@@ -108,7 +117,7 @@ def closed_loop(
             )
             out = outs[-1]
             _runner.commit(qp, out)
-            if not _budget.active:
+            if not policy:
                 _state["prev"], _state["prev_qp"] = (out, qp) if out.found else (None, None)
                 ap = None
             else:
@@ -158,6 +167,8 @@ def closed_loop(
         finally:
             runner.close()
         tr = ro.trajectory
+        if keep is not None:
+            keep[(combo.backend, combo.variant, combo.settings, budget.label)] = tr
         t = np.array(tr["t"])
         z = np.column_stack([tr["zmp_x"], tr["zmp_y"]])
         viol = 0.0
