@@ -72,3 +72,17 @@ class _Recorder(_Fake):
 
 def recording(variant, settings):
     return _Recorder(variant, settings)
+
+
+class _Nothing(_Fake):
+    """Stops at its budget and hands back nothing (no x): the controller must fall back."""
+
+    def solve(self, qp, previous, previous_qp):
+        out = SolveOutcome.failure("iteration_limit", "stopped by its budget, no iterate")
+        out.iterations = 1
+        out.solve_s = out.wall_s = 1e-6
+        return out
+
+
+def nothing(variant, settings):
+    return _Nothing(variant, settings, "nothing")

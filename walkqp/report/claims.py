@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from walkqp.backends import QPSOLVERS_BACKENDS
+from walkqp.report.realtime import realtime_claim
 from walkqp.report.tables import (
     HIGH,
     PAPER_WINDOW,
@@ -243,6 +244,7 @@ def claims(out_dir: str | Path) -> pd.DataFrame:
     _check(c, lambda m: m > 1.0)
     rows.append(c)
     rows += _speed_targets(nom)
+    rows.append(_Claim(**realtime_claim(out_dir)))
 
     return pd.DataFrame(
         [vars(r) for r in rows], columns=["claim", "paper", "measured", "source", "verdict"]

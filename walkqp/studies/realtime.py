@@ -14,9 +14,10 @@ from, :func:`largest_recovered_push`) and ``variable-perturbed``.
 
 Iteration budgets are machine-independent: the study is reproducible bit for
 bit, whatever the machine's speed; ``walkqp-bench --budget time:T`` runs time
-budgets.  Each rollout records ``STUDY_WINDOWS`` windows (the push is at
-window 132; a budgeted controller that does not recover falls within about 45
-windows of it), after the scenario's settling windows.
+budgets.  Each rollout records ``STUDY_WINDOWS`` = 260 windows after the
+scenario's settling windows: the push is at window 132, and the exact
+controller pushed 0.005 m/s beyond push-strong falls at window 220, so a
+marginal fall shows within the rollout.
 
 Outputs (``results/realtime/``):
 
@@ -59,7 +60,7 @@ from walkqp.report.realtime import write_realtime_report
 
 STUDY_SCENARIOS = ("perturbed", "push-strong", "variable-perturbed")
 STUDY_BUDGETS = "iterations:1,2,3,5,10,inf"
-STUDY_WINDOWS = 200
+STUDY_WINDOWS = 260
 STUDY_SOLVERS = "realtime"
 #: CI: few windows, two budgets, a few backends
 QUICK = {"windows": 10, "budgets": "iterations:1,inf", "solvers": "realtime-quick"}
