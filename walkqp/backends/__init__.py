@@ -11,6 +11,7 @@ module            what it holds
 ================  ===========================================================
 ``contract``      :class:`SolveOutcome`, the adapter protocol, sanitising
 ``settings``      the settings profiles (``high_accuracy``, ``default``)
+``budget``        real-time budgets (iterations, time) and each backend's native option
 ``warmstart``     shifting the previous primal, duals and working set
 ``base``          :class:`BaseAdapter` (exceptions, NaN, wall time)
 ``hessian``       the Hessian factor kept per sampling sequence

@@ -106,6 +106,11 @@ class SolveOutcome:
     status : ``"optimal"``, ``"failed"``, ``"error"`` (exception),
         ``"non_finite"`` (NaN or inf in x), ``"timeout"``, ``"iteration_limit"``,
         ``"infeasible"``, ``"inaccurate"``, ``"crash"`` (worker died), ...
+        When a limit or budget (:mod:`walkqp.backends.budget`) stops a solver
+        (``iteration_limit``, ``time_limit``, ``timeout``), ``found`` is False
+        and ``x`` is the last iterate where the backend hands one back (the
+        home-grown solver's feasible point, qpmad's and qpOASES' iterates, OSQP's,
+        ProxQP's, ...), else None (DAQP).
     found : True when the backend reports success and x is finite.
     solve_s : time of the solver call only (see the module docstring).
     build_s : problem build / conversion time where the backend has one.

@@ -7,6 +7,7 @@ module             what it holds
 ``solving``        calling an adapter: repeats, in process or isolated
 ``replay``         the reference windows fed in order to every combination
 ``rollouts``       closed loop per backend: each drives its own rollout
+``budgeted``       what the controller applies when a budget ends, and its cost
 ``rows``           one row per solve, the summary per combination
 ``journal``        the incremental, resumable journal of rows
 ``runner``         :func:`run_scenario`: one scenario, every combination, its tables
