@@ -143,7 +143,8 @@ def write_realtime_report(folder: str | Path, meta: dict[str, Any] | None = None
         lines += [
             f"Run: {meta.get('windows')} recorded windows per rollout after the settling windows, "
             f"solver set `{meta.get('solvers')}`, {meta.get('jobs')} processes, "
-            f"{meta.get('elapsed_s')} s{' (quick)' if meta.get('quick') else ''}.",
+            f"{meta.get('elapsed_s')} s wall, {meta.get('cpu_s', '?')} s CPU"
+            f"{' (quick)' if meta.get('quick') else ''}.",
             "",
         ]
     claim = realtime_claim(folder.parent) if folder.name == "realtime" else None

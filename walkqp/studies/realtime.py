@@ -12,6 +12,14 @@ budgets K in {1, 2, 3, 5, 10, unlimited}, on the scenarios ``perturbed``,
 ``push-strong`` (the largest lateral push the unbudgeted controller recovers
 from, :func:`largest_recovered_push`) and ``variable-perturbed``.
 
+Run time: the CPU time of the processes (``cpu_s`` in ``study.json``) is what
+the 10-minute target on 2 cores is about; ``elapsed_s`` depends on what else
+the machine runs.  The estimate made before the full run: one scenario x 3
+budgets x every combination took 126 s of CPU at 200 windows, so 3 scenarios
+x 6 budgets at 260 windows take about 6 x 126 x 340 / 280 = 920 s of CPU, 460 s
+on two free cores (low budgets cost less per step, and a rollout that falls
+ends early).
+
 Iteration budgets are machine-independent: the study is reproducible bit for
 bit, whatever the machine's speed; ``walkqp-bench --budget time:T`` runs time
 budgets.  Each rollout records ``STUDY_WINDOWS`` = 260 windows after the
@@ -38,6 +46,7 @@ import dataclasses
 import functools
 import math
 import os
+import resource
 import sys
 import time
 from collections.abc import Sequence
@@ -244,17 +253,18 @@ def main_realtime(out: Path, quick: bool = False, jobs: int = 2) -> int:
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
     elapsed = time.perf_counter() - t0
-    paths = write_realtime_report(
-        out,
-        {
-            "windows": windows,
-            "budgets": [b.label for b in budgets],
-            "solvers": solvers,
-            "jobs": jobs,
-            "elapsed_s": round(elapsed, 1),
-            "quick": quick,
-        },  # fmt: skip
-    )
+    usage = (resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN))
+    cpu = sum(u.ru_utime + u.ru_stime for u in usage)
+    meta = {
+        "windows": windows,
+        "budgets": [b.label for b in budgets],
+        "solvers": solvers,
+        "jobs": jobs,
+        "elapsed_s": round(elapsed, 1),
+        "cpu_s": round(cpu, 1),
+        "quick": quick,
+    }
+    paths = write_realtime_report(out, meta)
     print(
         f"realtime: {len(rollouts)} rollouts, {len(steps)} steps in {elapsed:.1f} s -> {out}"
         f" ({len(paths)} report files)"
