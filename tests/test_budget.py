@@ -135,13 +135,28 @@ def test_proxqp_budget_is_detected_as_not_met(window):
     assert ap.budget_ignored and "ignored" in ap.message and ap.applied == "iterate"
 
 
-@pytest.mark.parametrize(("backend", "key"), [("clarabel", "max_iter"), ("scs", "max_iters")])
-def test_qpsolvers_backends_stop_at_k_and_return_an_iterate(window, backend, key):
+@pytest.mark.parametrize(
+    "backend", ["clarabel", "scs", "piqp", "ecos", "cvxopt", "qpalm", "highs", "osqp"]
+)
+def test_qpsolvers_backends_stop_at_k_and_return_an_iterate(window, backend):
     _prev_qp, qp = window
+    if importlib.util.find_spec({"highs": "highspy"}.get(backend, backend)) is None:
+        pytest.skip(f"{backend} not installed")
     out = _solve(backend, "cold", Budget("iterations", 2), qp)
     assert not out.found and out.x is not None
+    assert out.iterations is None or out.iterations <= 2
     full = _solve(backend, "cold", NO_BUDGET, qp)
     assert full.found
+
+
+def test_osqp_time_budget_stops_it(window):
+    _prev_qp, qp = window
+    out = _solve("osqp", "hot", Budget("time", 1e-7), qp)
+    assert out.status == "timeout" and not out.found and out.x is not None
+    assert (
+        out.iterations is not None
+        and out.iterations < _solve("osqp", "hot", NO_BUDGET, qp).iterations
+    )
 
 
 @pytest.mark.skipif(
