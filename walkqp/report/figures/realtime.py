@@ -103,7 +103,8 @@ def fig_violation_budget(rollouts: pd.DataFrame, path: str | Path) -> Path:
             )  # fmt: skip
         ax.axhline(FEASIBLE_M, color="0.3", lw=0.8, ls="--")
         ax.set_yscale("log")
-        ax.set_ylim(VIOLATION_FLOOR / 3, 1.0)
+        top = float(np.nanmax(np.maximum(d["max_zmp_violation_applied_m"].astype(float), 1.0)))
+        ax.set_ylim(VIOLATION_FLOOR / 3, top * 3)
         _budget_axis(ax, order)
         ax.set_title(sc)
         ax.set_ylabel("max ZMP violation of the applied control (m)")
