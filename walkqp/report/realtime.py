@@ -225,6 +225,21 @@ def write_realtime_report(folder: str | Path, meta: dict[str, Any] | None = None
         ]
     else:
         lines += ["None.", ""]
+    steps_path = folder / "windows.csv"
+    if steps_path.is_file():
+        st = pd.read_csv(steps_path, usecols=["backend", "variant", "budget", "iterations"])
+        st = st[st["budget"].astype(str).str.startswith("iterations:")]
+        blind = [
+            f"{b}/{var}"
+            for (b, var), g in st.groupby(["backend", "variant"], sort=False)
+            if g["iterations"].isna().all()
+        ]
+        if blind:
+            lines += [
+                "Not checkable (no iteration count reported, so an ignored budget cannot be "
+                f"seen): {', '.join(blind)}.",
+                "",
+            ]
     guess = ro[(ro["backend"] == "walkqp") & (ro["variant"] == "guess")]
     if len(guess):
         lines += ["## walkqp/guess: the cost of stopping early", "",
