@@ -201,6 +201,12 @@ def test_fallback_is_the_previous_plan_shifted_by_one_sample(window):
         wall_s=0.0, iterations=None, active_set_changes=None, n_active=None, working_set=None,
     )  # fmt: skip
     np.testing.assert_array_equal(ap.x, shift_primal(qp, prev, prev_qp))
+    # a backend that declares the (feasible) window infeasible hands back no estimate
+    bogus = SolveOutcome.failure("infeasible", "primal infeasible inaccurate")
+    bogus.x = np.full(qp.n_vars, 1e6)
+    ap2 = choose_applied(qp, bogus, Budget("iterations", 10), "osqp", plan, prev_qp)
+    assert ap2.applied == "fallback" and np.array_equal(ap2.x, ap.x)
+    assert "declared infeasible" in ap2.message
     x0, why = fallback_plan(qp, None, None)
     assert np.all(x0 == 0.0) and "zero" in why
     # the fallback is carried on as the next window's previous plan, without working set

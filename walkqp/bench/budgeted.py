@@ -6,7 +6,8 @@ with a plan the controller applies (its first jerk of each axis), one of:
 ``solution``
     the backend found the optimum within its budget;
 ``iterate``
-    the budget stopped it and it handed back its last iterate: the home-grown
+    the budget stopped it (or it gave up without declaring the window
+    infeasible: :data:`ITERATE_STATUSES`) and it handed back its last iterate: the home-grown
     primal method's feasible point with its working set (III-D, carried on to
     the next window's guess as III-C says), a dual method's iterate (the
     minimum over the constraints added so far), an interior-point or ADMM
@@ -44,6 +45,13 @@ from walkqp.mpc.qp import WindowQP
 
 #: Statuses that mean "stopped by a limit" (the vocabulary of the adapters).
 STOP_STATUSES = ("iteration_limit", "time_limit", "timeout")
+
+#: Statuses whose x is an iterate the controller may apply: stopped by a limit, or
+#: a solver's own "not solved (yet)".  A backend that declares the window
+#: infeasible, unbounded or numerically broken (OSQP's "primal infeasible
+#: inaccurate" after a few ADMM iterations on these feasible QPs) hands back a
+#: certificate or garbage, not an estimate: the controller falls back.
+ITERATE_STATUSES = (*STOP_STATUSES, "failed", "inaccurate")
 
 #: The block of columns appended to :data:`walkqp.bench.rows.COLUMNS`, with their
 #: value for a row without a budget (replay, or closed loop without ``--budget``).
@@ -124,12 +132,14 @@ def choose_applied(
     usable = x_out is not None and x_out.shape == (qp.n_vars,) and bool(np.all(np.isfinite(x_out)))
     if out.found and usable and not late:
         return Applied(x_out, "solution", hit, ignored, enforced, "; ".join(notes))
-    if usable and not late:
+    if usable and not late and out.status in ITERATE_STATUSES:
         notes.append(f"applied the {out.status} iterate")
         return Applied(x_out, "iterate", hit, ignored, enforced, "; ".join(notes))
     x, why = fallback_plan(qp, plan, plan_qp)
     if late:
         notes.append(f"the answer came after {out.solve_s:.3g} s, over the {budget.label} deadline")
+    elif usable:
+        notes.append(f"the backend declared {out.status}: its x is no iterate to apply")
     else:
         notes.append(f"no iterate ({out.status})")
     notes.append(f"fallback: {why}")

@@ -143,8 +143,9 @@ def write_realtime_report(folder: str | Path, meta: dict[str, Any] | None = None
         lines += [
             f"Run: {meta.get('windows')} recorded windows per rollout after the settling windows, "
             f"solver set `{meta.get('solvers')}`, {meta.get('jobs')} processes, "
-            f"{meta.get('elapsed_s')} s wall, {meta.get('cpu_s', '?')} s CPU"
-            f"{' (quick)' if meta.get('quick') else ''}.",
+            f"{meta.get('elapsed_s')} s wall"
+            + (f", {meta['cpu_s']} s CPU" if "cpu_s" in meta else "")
+            + (" (quick)." if meta.get("quick") else "."),
             "",
         ]
     claim = realtime_claim(folder.parent) if folder.name == "realtime" else None
@@ -228,7 +229,6 @@ def write_realtime_report(folder: str | Path, meta: dict[str, Any] | None = None
     steps_path = folder / "windows.csv"
     if steps_path.is_file():
         st = pd.read_csv(steps_path, usecols=["backend", "variant", "budget", "iterations"])
-        st = st[st["budget"].astype(str).str.startswith("iterations:")]
         blind = [
             f"{b}/{var}"
             for (b, var), g in st.groupby(["backend", "variant"], sort=False)
