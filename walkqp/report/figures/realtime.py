@@ -80,7 +80,7 @@ def fig_violation_budget(rollouts: pd.DataFrame, path: str | Path) -> Path:
     applied the fallback plan, and its violation is that plan's.
     """
     scen = list(dict.fromkeys(rollouts["scenario"])) if len(rollouts) else []
-    fig = _figure(4.2 * max(1, len(scen)), 4.2)
+    fig = _figure(4.2 * max(1, len(scen)), 5.0)
     axes = fig.subplots(1, max(1, len(scen)), squeeze=False)[0]
     if not scen:
         _no_data(axes[0], "no rollouts")
@@ -100,6 +100,7 @@ def fig_violation_budget(rollouts: pd.DataFrame, path: str | Path) -> Path:
             ax.plot(
                 range(len(order)), y, variant_style(v), marker=variant_marker(v),
                 color=backend_color(b), label=f"{b}/{v}", ms=4,
+                lw=2.4 if b == "walkqp" else 1.1, zorder=3 if b == "walkqp" else 2,
             )  # fmt: skip
         ax.axhline(FEASIBLE_M, color="0.3", lw=0.8, ls="--")
         ax.set_yscale("log")
@@ -108,7 +109,11 @@ def fig_violation_budget(rollouts: pd.DataFrame, path: str | Path) -> Path:
         _budget_axis(ax, order)
         ax.set_title(sc)
         ax.set_ylabel("max ZMP violation of the applied control (m)")
-    axes[-1].legend(fontsize=6, loc="upper right", ncol=2)
+    seen: dict[str, object] = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab, h)
+    fig.legend(list(seen.values()), list(seen), fontsize=7, loc="outside lower center", ncol=7)
     return _save(fig, path)
 
 
