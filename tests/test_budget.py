@@ -354,3 +354,13 @@ def test_push_strong_is_the_largest_push_recovered():
     assert vy > load_scenario("perturbed").pushes[0].velocity[1]
     assert recovers(sc)
     assert not recovers(with_lateral_push(sc, vy + 0.005))
+
+
+def test_a_study_folder_is_no_scenario(tmp_path):
+    from walkqp.report.tables import discover_scenarios
+
+    _fake_study(tmp_path / "realtime")
+    (tmp_path / "realtime" / "study.json").write_text("{}\n")
+    (tmp_path / "nominal").mkdir()
+    (tmp_path / "nominal" / "scenario.toml").write_text("")
+    assert discover_scenarios(tmp_path) == ["nominal"]

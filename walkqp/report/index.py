@@ -124,6 +124,15 @@ def _studies(out_dir: Path) -> list[str]:
             for d in sorted(cl.iterdir())
             if (d / "rollouts.csv").is_file()
         ]
+    rt = out_dir / "realtime"
+    if (rt / "report.md").is_file():
+        out += [
+            "",
+            "## Real-time budgets in closed loop",
+            "",
+            "What each solver hands the controller when its iteration budget ends "
+            "(`make realtime`): [report](realtime/report.md), [rollouts.csv](realtime/rollouts.csv)",
+        ]
     sc = out_dir / "scale"
     if (sc / "scale.csv").is_file():
         out += [

@@ -160,6 +160,8 @@ def discover_scenarios(out_dir: Path) -> list[str]:
     for d in sorted(out_dir.iterdir()):
         if not d.is_dir() or d.name == PAPER_DIR or d.name.startswith((".", "_")):
             continue
+        if (d / "study.json").is_file():  # a study folder (realtime/), not a scenario
+            continue
         if any((d / f"{t}.csv").is_file() for t in TABLES) or (d / "scenario.toml").is_file():
             names.append(d.name)
     return sorted(names, key=lambda n: (BUILTIN.index(n) if n in BUILTIN else len(BUILTIN), n))
