@@ -119,7 +119,7 @@ def fig_violation_budget(rollouts: pd.DataFrame, path: str | Path) -> Path:
 
 def fig_fall_rate_budget(rollouts: pd.DataFrame, path: str | Path) -> Path:
     """Share of the scenarios in which the robot fell, against the budget."""
-    fig = _figure(6.5, 4.2)
+    fig = _figure(8.0, 4.4)
     ax = fig.subplots()
     if not len(rollouts):
         _no_data(ax, "no rollouts")
@@ -142,7 +142,7 @@ def fig_fall_rate_budget(rollouts: pd.DataFrame, path: str | Path) -> Path:
     n = d["scenario"].nunique()
     ax.set_ylabel(f"share of the {n} scenarios ending early (fall)")
     ax.set_ylim(-0.08, 1.08)
-    ax.legend(fontsize=6, loc="center right", ncol=2)
+    fig.legend(fontsize=7, loc="outside right center")
     return _save(fig, path)
 
 
