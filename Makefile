@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MPLBACKEND := Agg
 
-.PHONY: bench test lint quick closed-loop scale sweep clean
+.PHONY: bench test lint quick closed-loop scale sweep realtime clean
 
 $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -41,6 +41,11 @@ scale: $(STAMP)
 # for a cluster (README, "Sweeps").  Results in results/sweep/push-recovery/.
 sweep: $(STAMP)
 	$(BIN)/walkqp-bench sweep push-recovery --out results $(OK1)
+
+# Real-time budgets in closed loop: every budget-capable backend x iteration budgets
+# 1, 2, 3, 5, 10, unlimited x perturbed, push-strong, variable-perturbed, two processes.
+realtime: $(STAMP)
+	$(BIN)/walkqp-bench realtime --out results/realtime --jobs 2
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

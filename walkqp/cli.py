@@ -29,7 +29,7 @@ import numpy as np
 from walkqp.bench.preflight import positive_int, positive_seconds
 
 EXIT_OK, EXIT_FAILURES, EXIT_BAD_INPUT, EXIT_WRITE_FAILED = 0, 1, 2, 3
-SUBCOMMANDS = ("run", "list", "export", "report", "scale", "sweep")
+SUBCOMMANDS = ("run", "list", "export", "report", "scale", "sweep", "realtime")
 
 
 def _err(msg: str) -> None:
@@ -125,7 +125,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     except InputError as exc:
         _err(str(exc))
         return EXIT_BAD_INPUT
+    from walkqp.backends.budget import BudgetError, parse_budgets
+
+    try:
+        budgets = parse_budgets(args.budget) if args.budget else []
+    except BudgetError as exc:
+        _err(f"--budget: {exc}")
+        return EXIT_BAD_INPUT
+    if budgets and args.mode != "closed-loop":
+        _err(
+            "--budget applies to --mode closed-loop (a budget acts on what the controller applies)"
+        )
+        return EXIT_BAD_INPUT
     cfg = RunConfig(
+        budgets=tuple(budgets),
         settings=tuple(settings),
         repeat=args.repeat if args.repeat is not None else (QUICK["repeat"] if args.quick else 5),
         windows=windows,
@@ -312,6 +325,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     )
 
 
+def cmd_realtime(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from walkqp.studies.realtime import main_realtime
+
+    return main_realtime(Path(args.out), quick=args.quick, jobs=args.jobs)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from walkqp.mpc.scenario import builtin_scenarios
 
@@ -401,6 +422,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="rounds of the solver set's timed backends, pinned, in a new order each round "
         "(default: the solver set's rounds; quick 1)",
     )
+    r.add_argument(
+        "--budget",
+        action="append",
+        help="closed loop: per-step solver budget, iterations:K or time:SECONDS or none, "
+        "repeatable or a list (iterations:1,2,3,5,10,inf); each combination runs once per budget",
+    )
     r.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     r.add_argument(
         "--jobs",
@@ -451,6 +478,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
+    rt = sub.add_parser(
+        "realtime",
+        help="closed loop under iteration budgets 1, 2, 3, 5, 10, unlimited: what each solver "
+        "hands the controller when its budget ends",
+    )
+    rt.add_argument("--out", default="results/realtime")
+    rt.add_argument("--quick", action="store_true", help="CI: 10 windows, budgets 1 and unlimited")
+    rt.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
+    rt.set_defaults(func=cmd_realtime)
     sub.add_parser("list", help="scenarios, solver sets and installed backends").set_defaults(
         func=cmd_list
     )

@@ -42,6 +42,9 @@ class RunConfig:
     timed: Sequence[str] = ()
     #: rounds of the timed backends (the solver set's ``rounds``, or ``--rounds``)
     rounds: int = 1
+    #: closed loop: per-step budgets (walkqp.backends.budget.Budget), each run
+    #: for every combination; empty = no budget (a failed solve ends the rollout)
+    budgets: Sequence[Any] = ()
 
 
 def expand(solver_set: SolverSet, settings: Iterable[str]) -> tuple[list[Combination], list[str]]:

@@ -25,6 +25,7 @@ from walkqp.backends.harness import (
     median_finite,
     time_flag,
 )
+from walkqp.bench.budgeted import BUDGET_COLUMNS, BUDGET_DEFAULTS
 from walkqp.bench.metrics import evaluate
 from walkqp.bench.plan import Combination
 from walkqp.mpc.qp import WindowQP
@@ -61,6 +62,8 @@ COLUMNS = [
     # the harness clock (walkqp.backends.harness): kept together, at the end
     "harness_s",
     "time_flag",
+    # real-time budgets (walkqp.bench.budgeted): what the controller applied
+    *BUDGET_COLUMNS,
 ]
 
 
@@ -112,6 +115,7 @@ def make_row(
     time_limit: float = math.inf,
     round_: int = 0,
     window_build_s: float = math.nan,
+    budget_fields: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One table row from the repeated outcomes of a window (the last is kept).
 
@@ -128,6 +132,9 @@ def make_row(
     ``window_build_s`` is the time to build the window this backend consumes
     from the new state (:mod:`walkqp.bench.buildtime`); ``step_s`` =
     ``window_build_s`` + the median solve time is the controller's step.
+
+    ``budget_fields`` fills the budget columns (:data:`BUDGET_DEFAULTS` when
+    absent: no budget, nothing applied).
     """
     out = outs[-1]
     m = evaluate(qp, out, ref_x, settings_profile=combo.settings) if out.x is not None else None
@@ -185,6 +192,7 @@ def make_row(
         "step_s": float(window_build_s) + t_med,
         "harness_s": h_med,
         "time_flag": flag,
+        **{**BUDGET_DEFAULTS, **(budget_fields or {})},
     }
 
 
@@ -202,7 +210,11 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
     rows = []
     if df.empty:
         return pd.DataFrame(columns=SUMMARY_COLUMNS)
-    for (b, v, s), g in df.groupby(["backend", "variant", "settings"], sort=False):
+    # closed loop under several budgets: one summary row per budget, too
+    by_budget = "budget" in df and df["budget"].nunique() > 1
+    keys = ["backend", "variant", "settings"] + (["budget"] if by_budget else [])
+    for key, g in df.groupby(keys, sort=False):
+        b, v, s = key[:3]
         ok = g[g["success"].astype(bool)]
         t_ok = ok["time_median_s"].astype(float)
         t_all = np.where(g["success"].astype(bool), g["time_median_s"].astype(float), time_limit)
@@ -238,9 +250,10 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
                 "step_median_s": float(step.median()) if step.notna().any() else math.nan,
                 "step_p99_s": float(step.quantile(0.99)) if step.notna().any() else math.nan,
                 "harness_median_s": _harness_median(ok),
+                **({"budget": key[3]} if by_budget else {}),
             }
         )
-    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS + (["budget"] if by_budget else []))
 
 
 def _harness_median(ok: pd.DataFrame) -> float:

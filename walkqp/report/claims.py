@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from walkqp.report.realtime import realtime_claim
 from walkqp.report.tables import (
     HIGH,
     PAPER_WINDOW,
@@ -227,6 +228,7 @@ def claims(out_dir: str | Path) -> pd.DataFrame:
     _check(c, lambda m: m > 1.0)
     rows.append(c)
     rows += speed_targets(out_dir)
+    rows.append(_Claim(**realtime_claim(out_dir)))
 
     return pd.DataFrame(
         [vars(r) for r in rows],
