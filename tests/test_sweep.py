@@ -122,8 +122,24 @@ def test_unsupported_budget_is_refused_before_anything_starts(tmp_path, capsys):
     assert len(spec.cells()) == 8  # budgets are an axis of the cells
     out = tmp_path / "out"
     assert sweep_run.main(str(path), workers=1, out=str(out), progress=False) == 2
-    assert "budgets need" in capsys.readouterr().err  # ... but cannot run yet
+    # ... but a replay sweep cannot apply them: budgets are the closed loop's
+    assert "budgets apply to closed-loop sweeps" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_closed_loop_sweep_applies_each_budget(tmp_path):
+    """Budgets are an axis: one row per budget, and walkqp's applied ZMP stays inside."""
+    text = SMALL.replace('mode = "replay"', 'mode = "closed-loop"').replace(
+        'budgets = ["none"]', 'budgets = ["iterations:1", "none"]'
+    )
+    text = text.replace('"mpc.alpha" = [1.0, 10.0]\n"mpc.beta" = [0.5, 2.0]', '"mpc.beta" = [2.0]')
+    spec = load_sweep(write_sweep(tmp_path, text))
+    table, notes, failed = sweep_run.run_sweep(spec, tmp_path / "out", workers=1, progress=False)
+    assert failed == 0, notes
+    assert sorted(table["budget"].unique()) == ["iterations:1", "none"]
+    assert len(table) == 2 * 3  # 2 budgets x (walkqp cold, guess; quadprog cold)
+    wq = table[table["backend"] == "walkqp"]
+    assert (wq["max_zmp_violation_m"] <= 1e-9).all()  # primal iterates are feasible (III-D)
 
 
 def test_task_ids_are_stable_and_distinct(tmp_path):

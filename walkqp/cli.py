@@ -330,7 +330,7 @@ def cmd_realtime(args: argparse.Namespace) -> int:
 
     from walkqp.studies.realtime import main_realtime
 
-    return main_realtime(Path(args.out), quick=args.quick, jobs=args.jobs)
+    return main_realtime(Path(args.out), quick=args.quick, jobs=args.jobs, scheduler=args.scheduler)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -485,7 +485,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rt.add_argument("--out", default="results/realtime")
     rt.add_argument("--quick", action="store_true", help="CI: 10 windows, budgets 1 and unlimited")
-    rt.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
+    rt.add_argument(
+        "--jobs",
+        type=positive_int,
+        default=2,
+        help="worker processes of the local Dask cluster (default 2)",
+    )
+    rt.add_argument(
+        "--scheduler", help="address of an existing Dask scheduler instead, e.g. tcp://host:8786"
+    )
     rt.set_defaults(func=cmd_realtime)
     sub.add_parser("list", help="scenarios, solver sets and installed backends").set_defaults(
         func=cmd_list

@@ -50,7 +50,6 @@ import resource
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -187,13 +186,16 @@ def run_realtime(
     windows: int = STUDY_WINDOWS,
     solvers: str = STUDY_SOLVERS,
     jobs: int = 2,
+    scheduler: str | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:
     """Run the study into ``out``; returns (rollouts, per-step rows, notes).
 
-    The (scenario, combination) tasks run ``jobs`` at a time, each in its own
-    process, adapters in process (no worker isolation: iteration budgets keep
-    every solve short); the rows are what ``walkqp-bench --mode closed-loop
-    --budget ...`` writes.
+    The (scenario, combination) tasks run on a Dask ``LocalCluster`` of ``jobs``
+    single-threaded worker processes (:func:`walkqp.studies.sweep_run.make_client`;
+    ``scheduler`` connects to an existing cluster instead), with retries, so a
+    lost worker's task runs again elsewhere; adapters run in the task's
+    process (no worker isolation: iteration budgets keep every solve short);
+    the rows are what ``walkqp-bench --mode closed-loop --budget ...`` writes.
     """
     budgets = list(budgets) if budgets is not None else parse_budgets(STUDY_BUDGETS)
     sset = load_solver_set(solvers)
@@ -204,11 +206,19 @@ def run_realtime(
     pins = pin_threads()
     results: list[dict[str, Any]] = []
     try:
-        if jobs <= 1:
+        if jobs <= 1 and not scheduler:
             results = [_task(t) for t in tasks]
         else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                results = list(pool.map(_task, tasks))
+            from walkqp.studies.sweep_run import make_client
+
+            client, cluster = make_client(jobs, scheduler)
+            try:
+                futures = client.map(_task, tasks, retries=2, pure=False)
+                results = client.gather(futures)
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
     finally:
         pins.unregister() if hasattr(pins, "unregister") else None
     rollouts = pd.DataFrame([r for res in results for r in res["rollouts"]])
@@ -240,7 +250,9 @@ def run_realtime(
     return rollouts, steps, notes
 
 
-def main_realtime(out: Path, quick: bool = False, jobs: int = 2) -> int:
+def main_realtime(
+    out: Path, quick: bool = False, jobs: int = 2, scheduler: str | None = None
+) -> int:
     """``walkqp-bench realtime``: run the study, write its report and figures."""
     t0 = time.perf_counter()
     if quick:
@@ -249,7 +261,9 @@ def main_realtime(out: Path, quick: bool = False, jobs: int = 2) -> int:
     else:
         budgets, windows, solvers = parse_budgets(STUDY_BUDGETS), STUDY_WINDOWS, STUDY_SOLVERS
     jobs = max(1, min(jobs, os.cpu_count() or 1))
-    rollouts, steps, notes = run_realtime(out, STUDY_SCENARIOS, budgets, windows, solvers, jobs)
+    rollouts, steps, notes = run_realtime(
+        out, STUDY_SCENARIOS, budgets, windows, solvers, jobs, scheduler
+    )
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
     elapsed = time.perf_counter() - t0

@@ -73,21 +73,23 @@ class BudgetNotSupported(SweepError):
 # ------------------------------------------------------------------ budgets: the one forwarding point
 
 
-def check_budget(budget: Budget, source: str = "<sweep>") -> None:
-    """Refuse a budget the runner cannot apply yet (before anything starts).
+def check_budget(budget: Budget, source: str = "<sweep>", mode: str = "closed-loop") -> None:
+    """Refuse a budget the sweep cannot apply (before anything starts).
+
+    Budgets are the closed loop's (:mod:`walkqp.backends.budget`): a replay
+    sweep takes only ``none``.
 
     Raises
     ------
     BudgetNotSupported
-        For ``iterations:K`` and ``time:S``: budgets need the real-time budget
-        support of the runner (issue 12); only ``none`` runs today.
+        For ``iterations:K`` and ``time:S`` in a replay sweep.
     """
-    if budget.kind != "none":
+    if budget.kind != "none" and mode != "closed-loop":
         raise BudgetNotSupported(
             source,
             "budgets",
-            f"{budget.text!r}: budgets need the runner's real-time budget support "
-            "(issue 12), which is not in this version; only 'none' runs today",
+            f"{budget.text!r}: budgets apply to closed-loop sweeps (mode = 'closed-loop'); "
+            "a replay sweep takes only 'none'",
         )
 
 
@@ -96,15 +98,22 @@ def run_rollouts(
 ) -> list[Any] | None:
     """The one call that runs a scenario for a backend group under ``budget``.
 
-    Closed loop (:func:`walkqp.bench.runner.closed_loop`) returns the rollout
-    summaries; replay (:func:`walkqp.bench.runner.replay`) returns None.  Rows go to
-    ``journal``.  When budgets land, ``budget`` is forwarded here (one line).
+    Closed loop (:func:`walkqp.bench.rollouts.closed_loop`) with the budget as
+    the run's only one (``cfg.budgets``: each adapter gets it through its
+    native option, and the controller applies the solution, the iterate or
+    the fallback when it ends; ``none`` keeps the same rule with no limit)
+    returns the rollout summaries; replay (:func:`walkqp.bench.replay.replay`)
+    returns None.  Rows go to ``journal``.
     """
-    check_budget(budget)
+    import dataclasses
+
+    from walkqp.backends.budget import parse_budgets
     from walkqp.bench.replay import replay
     from walkqp.bench.rollouts import closed_loop
 
+    check_budget(budget, mode=cfg.mode)
     if cfg.mode == "closed-loop":
+        cfg = dataclasses.replace(cfg, budgets=tuple(parse_budgets(budget.text)))
         return closed_loop(sc, ro_ref, combos, cfg, journal)
     replay(sc, ro_ref, combos, cfg, journal)
     return None
@@ -396,7 +405,7 @@ def run_sweep(
     if quick:
         spec = spec.quick()
     for b in spec.budgets:
-        check_budget(b, spec.source)
+        check_budget(b, spec.source, spec.mode)
     tasks, notes = make_tasks(spec)
     folder = sweep_folder(out, spec, quick)
     tdir = folder / "tasks"
@@ -518,7 +527,7 @@ def main(
     try:
         spec = load_sweep(sweep)
         for b in spec.budgets:
-            check_budget(b, spec.source)
+            check_budget(b, spec.source, spec.mode)
         make_tasks(spec.quick() if quick else spec)
     except SweepError as exc:
         err(str(exc))
