@@ -23,7 +23,7 @@ OK1 = || [ $$? -eq 1 ]
 # runs two combinations at once, one per core, each in its own worker process: one
 # job at a time took about 20 minutes here, over the 15 minutes this job may take.
 bench: $(STAMP)
-	$(BIN)/walkqp-bench --scenario all --solvers default --time-limit 0.02 --jobs 2 --out results $(OK1)
+	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --jobs 2 --out results $(OK1)
 
 quick: $(STAMP)
 	$(BIN)/walkqp-bench --scenario all --quick --solvers quick --out results-quick $(OK1)

@@ -133,3 +133,17 @@ def test_fastest_ignores_walkqp_and_entries_that_solved_few_windows():
     )
     assert fastest(df) == "c/cold"
     assert fastest(df, variants=("hot",)) == "a/hot"
+
+
+def test_only_the_leading_profile_of_a_timed_backend_runs_in_rounds(tmp_path):
+    scen = tiny_scenario(tmp_path, windows=5)
+    sset = tmp_path / "set.toml"
+    sset.write_text(
+        'settings = ["high_accuracy", "default"]\ntimed = ["walkqp"]\nrounds = 2\n'
+        '[[solver]]\nbackend = "walkqp"\nvariants = ["guess"]\n'
+    )
+    out = tmp_path / "res"
+    assert main(bench_args(scen, sset, "--out", str(out))) == 0
+    df = pd.read_csv(out / "tiny" / "windows.csv")
+    rounds = df.groupby("settings")["round"].unique().to_dict()
+    assert sorted(rounds["high_accuracy"]) == [0, 1] and list(rounds["default"]) == [0]

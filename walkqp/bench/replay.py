@@ -64,7 +64,8 @@ def replay(
     Two phases:
 
     1. the *timed* backends (``cfg.timed``, the ones whose times reports
-       compare as ratios) run ``cfg.rounds`` rounds, one group at a time,
+       compare as ratios), under the run's leading settings profile
+       (``high_accuracy``), run ``cfg.rounds`` rounds, one group at a time,
        every member in a worker process pinned to a core of its own
        (``os.sched_setaffinity``) while this process keeps to another, and
        in a new backend order each round (a permutation seeded by the round
@@ -82,9 +83,13 @@ def replay(
     if cfg.windows is not None:
         wanted = set(cfg.windows)
         records = [w for w in records if w.qp.index in wanted]
+    # the timed phase covers the timed backends under the run's leading settings profile
+    # (high_accuracy, the one the targets compare); their other profiles run untimed
+    lead = cfg.settings[0] if cfg.settings else None
     groups: dict[str, list[Combination]] = {}
     for c in combos:
-        groups.setdefault(c.backend, []).append(c)
+        other = c.backend in set(cfg.timed) and c.settings != lead
+        groups.setdefault(f"{c.backend} ({c.settings})" if other else c.backend, []).append(c)
     timed = [b for b in groups if b in set(cfg.timed)]
     untimed = [b for b in groups if b not in set(cfg.timed)]
     rounds = max(1, int(cfg.rounds)) if timed else 1
