@@ -18,10 +18,11 @@ $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 # e.g. for first-order solvers at 1e-9 tolerances): the job itself succeeded.
 OK1 = || [ $$? -eq 1 ]
 
-# The full run limits each solve to 20 ms, the control period of the constant and
-# variable schemes (a solver slower than that is of no use to this controller), and
-# runs two combinations at once, one per core, each in its own worker process: one
-# job at a time took about 20 minutes here, over the 15 minutes this job may take.
+# The full run: the five paper scenarios, each solve limited to 20 ms (the control
+# period of the constant and variable schemes: a slower solve is of no use to this
+# controller), the solver set's timed backends in pinned rounds, the others two
+# combinations at once, one per core, each in its own worker process.  With today's
+# 74 combinations per scenario it took about 24 minutes here (the target is 15).
 bench: $(STAMP)
 	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --jobs 2 --out results $(OK1)
 

@@ -125,7 +125,8 @@ def _studies(out_dir: Path) -> list[str]:
     """Links to the studies kept beside the replay results, when present.
 
     ``closed-loop/`` (``walkqp-bench --mode closed-loop --out DIR/closed-loop``,
-    ``make closed-loop``) and ``scale/`` (``walkqp-bench scale``, ``make scale``).
+    ``make closed-loop``), ``scale/`` (``walkqp-bench scale``, ``make scale``) and
+    ``sweep/NAME/`` (``walkqp-bench sweep``, ``make sweep``).
     """
     out: list[str] = []
     cl = out_dir / "closed-loop"
@@ -159,6 +160,16 @@ def _studies(out_dir: Path) -> list[str]:
             "[scale.csv](scale/scale.csv), [fitted slopes](scale/scale_fits.csv)",
         ]
         out += [f"- [{p.stem}](scale/{p.name})" for p in sorted(sc.glob("*.png"))]
+    sweeps = sorted(d for d in (out_dir / "sweep").glob("*") if (d / "report.md").is_file())
+    if sweeps:
+        out += [
+            "",
+            "## Sweeps (Dask)",
+            "",
+            "Many closed loops or replays over scenario keys, solvers and budgets "
+            "(`walkqp-bench sweep`, `make sweep`):",
+        ]
+        out += [f"- [{d.name}](sweep/{d.name}/report.md)" for d in sweeps]
     return out
 
 
