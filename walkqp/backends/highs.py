@@ -318,10 +318,11 @@ class HighsHotAdapter(BaseAdapter):
             out.build_s, out.iterations, out.info = build_s, iters, info
             return out
         dual = -np.array(sol.row_dual, dtype=float)
-        bas = h.getBasis()
-        ws = np.array(
-            [i for i in range(m) if bas.row_status[i] in (BS.kUpper, BS.kLower)], dtype=int
-        )
+        # read the row statuses once: each ``bas.row_status`` access converts the
+        # whole list (pybind11), which indexed per row cost ~20 ms per window at m = 316
+        row_status = h.getBasis().row_status
+        active = (BS.kUpper, BS.kLower)
+        ws = np.array([i for i in range(m) if row_status[i] in active], dtype=int)
         return SolveOutcome(
             x=x,
             y=dual[m:rows].copy(),
