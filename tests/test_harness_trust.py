@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from test_runner import bench_args
 
 from walkqp.backends.contract import SolveOutcome
 from walkqp.backends.harness import (
@@ -51,19 +52,7 @@ QUADPROG = '[[solver]]\nbackend = "quadprog"\nvariants = ["cold"]\n'
 
 
 def run_args(scen: Path, sset: Path, out: Path, *extra: str) -> list[str]:
-    return [
-        "--scenario",
-        str(scen),
-        "--solvers",
-        str(sset),
-        "--repeat",
-        "1",
-        "--no-progress",
-        "--no-report",
-        "--out",
-        str(out),
-        *extra,
-    ]
+    return bench_args(scen, sset, "--out", str(out), *extra)
 
 
 def outcome(solve_s: float, wall_s: float, build_s: float | None = None) -> SolveOutcome:

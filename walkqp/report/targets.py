@@ -29,7 +29,7 @@ from pathlib import Path
 import pandas as pd
 
 from walkqp.backends import QPSOLVERS_BACKENDS
-from walkqp.report.spread import Ratio, fastest, ratio
+from walkqp.report.spread import NOT_COMPUTED, Ratio, fastest, ratio
 from walkqp.report.tables import BUILTIN, HIGH, load_tables
 from walkqp.report.verdicts import _check, _Claim
 
@@ -83,9 +83,7 @@ def speed_targets(out_dir: str | Path) -> list[_Claim]:
             _claim(
                 f"Step (build + solve) walkqp guess / fastest other backend's hot step ({name})",
                 f"<= {limit} (project target)",
-                ratio(w, G, step_other, "step_s")
-                if step_other
-                else Ratio(float("nan"), 0, 0, "", 0),
+                ratio(w, G, step_other, "step_s") if step_other else NOT_COMPUTED,
                 f"median step_s, {G} / {step_other or 'no hot entry'}",
                 name,
                 lambda m, lim=limit: m <= lim,
@@ -105,7 +103,7 @@ def speed_targets(out_dir: str | Path) -> list[_Claim]:
             _claim(
                 f"Worst case: walkqp guess p99 / fastest other backend's hot median ({name})",
                 "<= 1 (project target)",
-                ratio(w, G, hot, quantile_a=0.99) if hot else Ratio(float("nan"), 0, 0, "", 0),
+                ratio(w, G, hot, quantile_a=0.99) if hot else NOT_COMPUTED,
                 f"p99 of {G} time_median_s / median of {hot or 'no hot entry'}",
                 name,
                 lambda m: m <= 1.0,
@@ -130,7 +128,7 @@ def speed_targets(out_dir: str | Path) -> list[_Claim]:
             _claim(
                 "Median time walkqp guess / fastest qpsolvers entry (nominal)",
                 "<= 0.2 (project target)",
-                ratio(w, G, qps) if qps else Ratio(float("nan"), 0, 0, "", 0),
+                ratio(w, G, qps) if qps else NOT_COMPUTED,
                 f"median time_median_s, {G} / {qps or 'no qpsolvers entry'}",
                 name,
                 lambda m: m <= 0.2,
@@ -141,7 +139,7 @@ def speed_targets(out_dir: str | Path) -> list[_Claim]:
             _claim(
                 "Median time walkqp guess / fastest factorized native dense solver (nominal)",
                 "< 1 (project target)",
-                ratio(w, G, nat) if nat else Ratio(float("nan"), 0, 0, "", 0),
+                ratio(w, G, nat) if nat else NOT_COMPUTED,
                 f"median time_median_s, {G} / {nat or 'no native dense entry'}",
                 name,
                 lambda m: m < 1.0,
