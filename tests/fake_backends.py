@@ -136,3 +136,21 @@ class _Nothing(_Fake):
 
 def nothing(variant, settings):
     return _Nothing(variant, settings, "nothing")
+
+
+class _StructureProbe(_Fake):
+    """Says, in its reason, whether the window it got carries the row structure, and whose Pzu."""
+
+    def solve(self, qp, previous, previous_qp):
+        out = super().solve(qp, previous, previous_qp)
+        st = qp.structure
+        if st is None:
+            out.reason = "no structure"
+        else:
+            same = st.Pzu is qp.precomputed.pred.Pzu and st.Pzs is qp.precomputed.pred.Pzs
+            out.reason = f"structure m={st.m} shared={same}"
+        return out
+
+
+def structure_probe(variant, settings):
+    return _StructureProbe(variant, settings, "probe")

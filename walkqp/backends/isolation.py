@@ -182,7 +182,11 @@ def _worker_main(
             pre_cache[new_pre[0]] = new_pre[1]
         if pre_id is not None:
             pre = pre_cache.get(pre_id)
-            qp = dataclasses.replace(qp, precomputed=pre, **({"P": pre.H} if p_from_pre else {}))
+            extra: dict[str, Any] = {"P": pre.H} if p_from_pre else {}
+            st = qp.structure
+            if st is not None and st.Pzu is None:
+                extra["structure"] = dataclasses.replace(st, Pzu=pre.pred.Pzu, Pzs=pre.pred.Pzs)
+            qp = dataclasses.replace(qp, precomputed=pre, **extra)
         windows[token] = qp
         for old in sorted(windows)[:-_WINDOW_CACHE]:
             del windows[old]
@@ -273,8 +277,9 @@ class _Worker:
         ``previous_qp``, the commit) send its token.  Its precomputed sampling
         data is sent once per object, and P is not sent when it is that data's
         Hessian (the builder shares one P per sampling sequence), which the
-        worker restores from it.  The row structure (``qp.structure``) is not
-        sent: worker backends use the dense matrices.
+        worker restores from it.  The row structure (``qp.structure``, what the
+        structured home-grown solver reads) is sent without its Pzu and Pzs
+        when they are the sampling data's, and restored from it likewise.
         """
         if qp is None:
             return None
@@ -285,8 +290,13 @@ class _Worker:
         pre_id = new_pre = None
         p_from_pre = False
         changes: dict[str, Any] = {}
-        if getattr(qp, "structure", None) is not None:
-            changes["structure"] = None  # for in-process structured solvers only
+        st = getattr(qp, "structure", None)
+        if st is not None and pre is not None:
+            # the structure travels without its (N, N) matrices when they are the
+            # sampling data's (sent once): the worker puts them back
+            pred = getattr(pre, "pred", None)
+            if pred is not None and st.Pzu is pred.Pzu and st.Pzs is pred.Pzs:
+                changes["structure"] = dataclasses.replace(st, Pzu=None, Pzs=None)
         if pre is not None:
             if self.sent_pre is not pre:
                 self.sent_pre = pre

@@ -40,8 +40,9 @@ from walkqp.backends.budget import Budget, budget_settings
 from walkqp.backends.contract import SolveOutcome
 from walkqp.mpc.closedloop import quadprog_solver
 from walkqp.mpc.qp import WindowQP
-from walkqp.solver import solve_active_set, solve_equality, solve_working_set
+from walkqp.solver import compiled, solve_active_set, solve_equality, solve_working_set
 from walkqp.solver.hotstart import feasible_point, guess_active_set
+from walkqp.solver.result import ActiveSetResult
 from walkqp.solver.sampled import SampledRows
 
 VARIANTS = ("cold", "guess", "oracle", "floor")
@@ -76,6 +77,41 @@ class HomegrownAdapter:
         self._feas_tol = float(opts.get("feas_tol", 1e-9))
         self._dual_tol = float(opts.get("dual_tol", 1e-10))
         self._oracle: dict[int, np.ndarray] = {}
+        #: the compiled first subproblem (:mod:`walkqp.solver.compiled`) on structured windows
+        self.compiled = bool(opts.pop("compiled", True)) and self.structured
+        self._fixed_ok: dict[int, tuple[np.ndarray, bool]] = {}
+        if self.compiled:
+            compiled.warm_up()  # compile (or load) the kernel now, never in a timed solve
+
+    def _kernel_ok(self, qp: WindowQP) -> bool:
+        """Whether the compiled kernel applies to ``qp``: structured rows, the block data,
+        and equality rows (if any) that fix the leading jerks as (16c) does."""
+        if not self.compiled or qp.structure is None or not compiled.supports(qp.precomputed):
+            return False
+        A = qp.A
+        if A is None:
+            return True
+        hit = self._fixed_ok.get(id(A))
+        if hit is None or hit[0] is not A:
+            hit = (A, compiled.fixes_leading_jerks(A, qp.layout.n_fixed))
+            if len(self._fixed_ok) > 64:
+                self._fixed_ok.clear()
+            self._fixed_ok[id(A)] = hit
+        return hit[1]
+
+    def _first(self, qp: WindowQP, rows: np.ndarray, check: bool) -> ActiveSetResult | None:
+        """The first subproblem on ``rows``, compiled: an optimal result or None (as
+        :func:`solve_working_set`); with ``check=False`` the bare equality solve (None if singular)."""
+        code, x, lam, z, obj = compiled.first_subproblem(
+            qp.q, qp.h, qp.b, qp.layout.n_fixed if qp.A is not None else 0, qp.structure,
+            qp.precomputed, rows, feas_tol=self._feas_tol, dual_tol=self._dual_tol, check=check,
+        )  # fmt: skip
+        if code != compiled.OPTIMAL:
+            if code == compiled.OUT_OF_RANGE:
+                raise ValueError(f"working_set index out of range [0, {len(qp.h)})")
+            return None
+        p = 0 if qp.A is None else qp.A.shape[0]
+        return ActiveSetResult(x, lam[:p] if p else None, z, obj, "optimal", rows, 1, 0, 0)
 
     def reset(self) -> None:
         self._oracle.clear()
@@ -108,8 +144,13 @@ class HomegrownAdapter:
         wall0 = time.perf_counter_ns()
         act = self._oracle_set(qp)
         Hinv = _hess_inv(qp)
+        kernel = self._kernel_ok(qp)
         t0 = time.perf_counter_ns()
-        sol = solve_equality(qp.q, self._constraints(qp), qp.h, qp.A, qp.b, act, Hinv)
+        if kernel:
+            res = self._first(qp, act, check=False)
+            sol = None if res is None else (res.x, None, None)
+        else:
+            sol = solve_equality(qp.q, self._constraints(qp), qp.h, qp.A, qp.b, act, Hinv)
         if sol is None:
             t1 = time.perf_counter_ns()
             return SolveOutcome.failure(
@@ -118,13 +159,17 @@ class HomegrownAdapter:
                 solve_s=(t1 - t0) * 1e-9,
                 wall_s=(t1 - wall0) * 1e-9,
             )
-        x, lam, _ = sol
-        p = qp.n_eq
-        z = np.zeros(qp.n_ineq)
-        z[act] = lam[p:]
+        if kernel:
+            x, y, z = res.x, res.y, res.z
+        else:
+            x, lam, _ = sol
+            p = qp.n_eq
+            y = lam[:p] if p else None
+            z = np.zeros(qp.n_ineq)
+            z[act] = lam[p:]
         t1 = time.perf_counter_ns()
         return SolveOutcome(
-            x=x, y=lam[:p] if p else None, z=z, status="optimal", found=True,
+            x=x, y=y, z=z, status="optimal", found=True,
             solve_s=(t1 - t0) * 1e-9, build_s=None, wall_s=(time.perf_counter_ns() - wall0) * 1e-9,
             iterations=1, active_set_changes=0, n_active=int(len(act)), working_set=np.asarray(act, dtype=int),
         )  # fmt: skip
@@ -146,6 +191,7 @@ class HomegrownAdapter:
         ):
             prev_ws = previous.working_set
         note = ""
+        kernel = self._kernel_ok(qp)
         t0 = time.perf_counter_ns()
         if self.variant == "guess" and prev_ws is not None:
             rows = guess_active_set(previous_qp, prev_ws, qp, geo)
@@ -156,12 +202,17 @@ class HomegrownAdapter:
         kept = rows
         # the first subproblem on the guess: when it is optimal the feasible point
         # (III-D) would change nothing (see :func:`solve_working_set`) and is not built
-        G = self._constraints(qp)
-        res = solve_working_set(
-            qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=_hess_inv(qp),
-            feas_tol=self._feas_tol, dual_tol=self._dual_tol,
-        )  # fmt: skip
+        if kernel:
+            res = self._first(qp, rows, check=True)
+            G = None
+        else:
+            G = self._constraints(qp)
+            res = solve_working_set(
+                qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=_hess_inv(qp),
+                feas_tol=self._feas_tol, dual_tol=self._dual_tol,
+            )  # fmt: skip
         if res is None:
+            G = self._constraints(qp) if G is None else G
             x0, kept = feasible_point(qp, rows, geo)
             res = self._run(qp, x0, kept, G)
         if res.status == "infeasible_start" and len(kept):

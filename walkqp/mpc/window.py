@@ -55,6 +55,11 @@ class SamplingData:
     Hinv : (2N, 2N) inverse of H.
     Hinv_block : (N, N) the diagonal block of Hinv: H = blockdiag(H1, H1) (both axes
         have the same weights), so H^-1 = blockdiag(H1^-1, H1^-1).
+    Pzu_Hinv : (N, N) ``Pzu H1^-1``: row k is what a constraint row on sample k,
+        ``[a_x Pzu_k, a_y Pzu_k]`` (eq. 5, 9, 10), becomes through P^-1, per axis.
+    Pzu_Hinv_Pzu : (N, N) ``Pzu H1^-1 Pzu'`` (symmetric): the Schur complement
+        ``C P^-1 C'`` of two such rows r, s is ``(a_r . a_s) (Pzu H1^-1 Pzu')[k_r, k_s]``.
+    Pzu_T : (N, N) ``Pzu'`` C-contiguous (column sweeps of the triangular product Z = Pzu U).
     Qs, Qr : (N, 3), (N, N): per axis ``g = Qs x_hat + Qr S_ref``.
     Pzu_inv : (N, N) inverse of Pzu (the paper's Pu^-1 per axis).
     Pzu_inv_Pzs : (N, 3) ``Pzu^-1 Pzs`` so that U0 = Pzu^-1 Z^f - Pzu^-1 Pzs x_hat (14).
@@ -72,6 +77,9 @@ class SamplingData:
     Pzu_inv: np.ndarray
     Pzu_inv_Pzs: np.ndarray
     Hinv_block: np.ndarray | None = None
+    Pzu_Hinv: np.ndarray | None = None
+    Pzu_Hinv_Pzu: np.ndarray | None = None
+    Pzu_T: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -91,6 +99,8 @@ def precompute(sampling_id: int, intervals: tuple[float, ...], sc: Scenario) -> 
     Hinv1 = scipy.linalg.cho_solve((L1, True), np.eye(N))
     Linv1 = scipy.linalg.solve_triangular(L1, np.eye(N), lower=True)
     Pzu_inv = scipy.linalg.solve_triangular(pred.Pzu, np.eye(N), lower=True)
+    PH = np.ascontiguousarray(pred.Pzu @ Hinv1)
+    PHP = PH @ pred.Pzu.T
     return SamplingData(
         sampling_id=sampling_id,
         intervals=np.asarray(intervals, float),
@@ -103,7 +113,10 @@ def precompute(sampling_id: int, intervals: tuple[float, ...], sc: Scenario) -> 
         Qr=-b * pred.Ppu.T,
         Pzu_inv=Pzu_inv,
         Pzu_inv_Pzs=Pzu_inv @ pred.Pzs,
-        Hinv_block=Hinv1,
+        Hinv_block=np.ascontiguousarray(Hinv1),
+        Pzu_Hinv=PH,
+        Pzu_Hinv_Pzu=np.ascontiguousarray((PHP + PHP.T) / 2),
+        Pzu_T=np.ascontiguousarray(pred.Pzu.T),
     )
 
 

@@ -1,0 +1,312 @@
+r"""The first subproblem on a working set, compiled, in the structure of the walking QP.
+
+The rows of a window (Dimitrov et al., eq. 5, 9, 10) are ``G_r = [a^x_r M_{k_r},
+a^y_r M_{k_r}]`` with M = Pzu (N x N, lower triangular, eq. 7) and a_r a unit
+normal; the equality rows of the fast scheme (16c) select jerks,
+``[e_j', 0]`` and ``[0, e_j']``; the Hessian (12) is ``P = blockdiag(H1, H1)``.
+Every row c of ``C = [A; G_W]`` is thus ``[w^x_c v_c', w^y_c v_c']`` with
+v_c = Pzu_k (a G row) or e_j (an A row) and (w^x, w^y) its normal or axis.  With
+``B = H1^-1``, ``R = Pzu B`` and ``Q = Pzu B Pzu'`` precomputed once per sampling
+sequence (:class:`walkqp.mpc.window.SamplingData`), the range-space solve of
+:func:`walkqp.solver.equality.solve_equality`
+
+    x_n = P^-1 q,   S mu = C x_n + d,   x = -x_n + P^-1 C' mu,   lambda = -mu
+
+needs no product with a dense C or P^-1:
+
+* ``S_cd = (w_c . w_d) v_c' B v_d``: ``Q[k_c, k_d]`` for two G rows,
+  ``R[k_c, j]`` for a G row and the A row of jerk j, ``B[i, j]`` for two A rows
+  of one axis (0 across axes);
+* ``C x_n``: ``a_r . (R [q^x, q^y])_{k_r}`` for a G row (one N-vector product per
+  working row), ``(x_n)_j`` for an A row;
+* ``P^-1 C' mu = [B V' (mu w^x), B V' (mu w^y)]`` with ``B v_c = R_{k_c}'`` or
+  ``B e_j``: a sum of k rows of R or B.
+
+The whole first subproblem is then one matrix-vector product per axis (x_n),
+O(N k) gathers, a k x k Cholesky factorisation, and, for the optimality test of
+:func:`walkqp.solver.equality.solve_working_set`, the feasibility of every row
+checked through ``Z = Pzu U`` (one triangular product per axis, ``U = [x^x,
+x^y]``) and the normals: ``G_r x - h_r = a_r . Z_{k_r} - h_r``.  Never a product
+with the dense (m x 2N) G.  It runs compiled (numba, ``cache=True``), one call
+per window; the Python versions stay the reference and the general path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: kernel return codes
+OPTIMAL, INFEASIBLE, WORKING_ROW, EQUALITY, NEGATIVE, SINGULAR, TOO_MANY, OUT_OF_RANGE = range(8)
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _first_subproblem(
+    q: np.ndarray,
+    h: np.ndarray,
+    b: np.ndarray,
+    B: np.ndarray,
+    R: np.ndarray,
+    Q: np.ndarray,
+    M: np.ndarray,
+    ks: np.ndarray,
+    nrm: np.ndarray,
+    W: np.ndarray,
+    n_fixed: int,
+    feas_tol: float,
+    dual_tol: float,
+    check: bool,
+    x: np.ndarray,
+    lam: np.ndarray,
+    z: np.ndarray,
+) -> tuple[int, float]:
+    """Kernel of :func:`first_subproblem` (its arguments; ``x``, ``lam``, ``z`` are outputs).
+
+    Returns (code, objective); ``lam`` holds [y; z_W] (qpsolvers' signs) in its
+    first ``2 n_fixed + len(W)`` entries and ``z`` the multipliers of every row.
+    """
+    N = B.shape[0]
+    m = ks.shape[0]
+    kw = W.shape[0]
+    me = 2 * n_fixed
+    k = me + kw
+    for i in range(kw):
+        if W[i] < 0 or W[i] >= m:
+            return OUT_OF_RANGE, 0.0
+    if k > 2 * N:
+        return TOO_MANY, 0.0
+    # x_n = P^-1 q, per axis x_n = B q^axis (B symmetric: row sweeps, contiguous)
+    xn = np.empty(2 * N)
+    for i in range(N):
+        sx = 0.0
+        sy = 0.0
+        for j in range(N):
+            sx += B[i, j] * q[j]
+            sy += B[i, j] * q[N + j]
+        xn[i] = sx
+        xn[N + i] = sy
+    # per row c: its axis weights, its sample (G) or jerk (A), d_c and (C x_n)_c
+    wx = np.empty(k)
+    wy = np.empty(k)
+    idx = np.empty(k, np.int64)
+    d = np.empty(k)
+    t = np.empty(k)
+    for c in range(me):
+        j = c if c < n_fixed else c - n_fixed
+        wx[c] = 1.0 if c < n_fixed else 0.0
+        wy[c] = 1.0 - wx[c]
+        idx[c] = j
+        d[c] = b[c]
+        t[c] = (xn[j] if c < n_fixed else xn[N + j]) + d[c]
+    for i in range(kw):
+        c = me + i
+        r = W[i]
+        kr = ks[r]
+        wx[c] = nrm[r, 0]
+        wy[c] = nrm[r, 1]
+        idx[c] = kr
+        d[c] = h[r]
+        zx = 0.0
+        zy = 0.0
+        for j in range(N):
+            zx += R[kr, j] * q[j]
+            zy += R[kr, j] * q[N + j]
+        t[c] = wx[c] * zx + wy[c] * zy + d[c]  # a_r . (Pzu x_n)_k + h_r
+    # S = C P^-1 C' from the precomputed B, R, Q; lower Cholesky in place
+    S = np.empty((k, k))
+    for c in range(k):
+        for e in range(c + 1):
+            w = wx[c] * wx[e] + wy[c] * wy[e]
+            if c >= me and e >= me:
+                v = Q[idx[c], idx[e]]
+            elif c >= me:  # G row c, A row e
+                v = R[idx[c], idx[e]]
+            else:
+                v = B[idx[c], idx[e]]
+            S[c, e] = w * v
+    for j in range(k):
+        s = S[j, j]
+        for p in range(j):
+            s -= S[j, p] * S[j, p]
+        if not s > 0.0:  # dposv's test: not positive definite (or NaN)
+            return SINGULAR, 0.0
+        s = np.sqrt(s)
+        S[j, j] = s
+        for i in range(j + 1, k):
+            v = S[i, j]
+            for p in range(j):
+                v -= S[i, p] * S[j, p]
+            S[i, j] = v / s
+    mu = t.copy()
+    for i in range(k):
+        v = mu[i]
+        for p in range(i):
+            v -= S[i, p] * mu[p]
+        mu[i] = v / S[i, i]
+    for i in range(k - 1, -1, -1):
+        v = mu[i]
+        for p in range(i + 1, k):
+            v -= S[p, i] * mu[p]
+        mu[i] = v / S[i, i]
+    # x = -x_n + P^-1 C' mu: per row, mu_c w_c times R_k (G) or B_j (A)
+    for i in range(2 * N):
+        x[i] = -xn[i]
+    for c in range(k):
+        ax = mu[c] * wx[c]
+        ay = mu[c] * wy[c]
+        row = R[idx[c]] if c >= me else B[idx[c]]
+        for i in range(N):
+            x[i] += ax * row[i]
+            x[N + i] += ay * row[i]
+    for c in range(k):
+        lam[c] = -mu[c]
+    obj = 0.0
+    for i in range(2 * N):
+        obj += q[i] * x[i]
+    for c in range(k):
+        obj -= lam[c] * d[c]
+    obj *= 0.5
+    for r in range(m):
+        z[r] = 0.0
+    if not check:
+        for i in range(kw):
+            z[W[i]] = lam[me + i]
+        return OPTIMAL, obj
+    # feasibility of every row: Z = Pzu [x^x, x^y] (rows of the lower triangle)
+    Zx = np.empty(N)
+    Zy = np.empty(N)
+    for i in range(N):
+        sx = 0.0
+        sy = 0.0
+        for j in range(i + 1):
+            sx += M[i, j] * x[j]
+            sy += M[i, j] * x[N + j]
+        Zx[i] = sx
+        Zy[i] = sy
+    gmax = -np.inf
+    for r in range(m):
+        g = nrm[r, 0] * Zx[ks[r]] + nrm[r, 1] * Zy[ks[r]] - h[r]
+        if not g <= gmax:
+            gmax = g  # a NaN stays (and fails the test below)
+            if not g <= feas_tol:
+                return INFEASIBLE, obj
+    for i in range(kw):
+        r = W[i]
+        g = nrm[r, 0] * Zx[ks[r]] + nrm[r, 1] * Zy[ks[r]] - h[r]
+        if not g >= -feas_tol:
+            return WORKING_ROW, obj
+    if me:
+        bmax = 1.0
+        for c in range(me):
+            bmax = max(bmax, abs(b[c]))
+        for c in range(me):
+            j = idx[c] if c < n_fixed else N + idx[c]
+            if not abs(x[j] - b[c]) <= feas_tol * bmax:
+                return EQUALITY, obj
+    if kw:
+        lmax = 1.0
+        lmin = np.inf
+        for c in range(k):
+            lmax = max(lmax, abs(lam[c]))
+        for i in range(kw):
+            lmin = min(lmin, lam[me + i])
+        worst = -lmin
+        if worst > 0.0 and worst > dual_tol * lmax:
+            return NEGATIVE, obj
+        for i in range(kw):
+            v = lam[me + i]
+            if worst > 0.0 and v < 0.0:
+                v = 0.0  # within dual_tol of 0
+                lam[me + i] = 0.0
+            z[W[i]] = v
+    return OPTIMAL, obj
+
+
+def first_subproblem(
+    q: np.ndarray,
+    h: np.ndarray,
+    b: np.ndarray | None,
+    n_fixed: int,
+    structure: object,
+    data: object,
+    working_set: np.ndarray,
+    *,
+    feas_tol: float = 1e-9,
+    dual_tol: float = 1e-10,
+    check: bool = True,
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float]:
+    r"""The equality-constrained subproblem on W in the walking structure, and its optimality test.
+
+    The same mathematics as :func:`walkqp.solver.equality.solve_working_set`
+    (``check=True``) or :func:`walkqp.solver.equality.solve_equality`
+    (``check=False``) on the window's QP, through ``G = E Pzu`` (module
+    docstring): it returns the code :data:`OPTIMAL` exactly when those return
+    an optimal result (up to rounding), with the same x and multipliers.
+
+    Parameters
+    ----------
+    q, h : the window's gradient (2N,) and right-hand sides (m,).
+    b, n_fixed : the fixed jerks of (16c), ``[u^x_0..u^x_{j-1}, u^y_0..]`` (2 n_fixed,),
+        for A rows that select them (``WindowBuilder.fixed_rows``), or None and 0.
+    structure : the window's :class:`walkqp.mpc.structure.WindowStructure`
+        (``row_sample``, ``normals``).
+    data : its :class:`walkqp.mpc.window.SamplingData` (``Hinv_block``,
+        ``Pzu_Hinv``, ``Pzu_Hinv_Pzu``).
+    working_set : (k,) intp array of rows of G.
+
+    Returns
+    -------
+    (code, x, lam, z, objective): code as the module constants; lam = [y; z_W]
+    (qpsolvers' signs), z (m,) the inequality multipliers (zero off W).
+    """
+    N = data.Hinv_block.shape[0]
+    m = structure.row_sample.shape[0]
+    W = np.asarray(working_set, dtype=np.intp)
+    x = np.empty(2 * N)
+    lam = np.empty(2 * n_fixed + W.shape[0])
+    z = np.empty(m)
+    code, obj = _first_subproblem(
+        q, h, _EMPTY if b is None else b, data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu,
+        structure.Pzu, structure.row_sample, structure.normals, W, n_fixed,
+        feas_tol, dual_tol, check, x, lam, z,
+    )  # fmt: skip
+    return code, x, lam, z, obj
+
+
+_EMPTY = np.zeros(0)
+
+
+def supports(data: object) -> bool:
+    """Whether ``data`` (a sampling sequence's precomputation) has what the kernel reads."""
+    return all(
+        getattr(data, name, None) is not None for name in ("Hinv_block", "Pzu_Hinv", "Pzu_Hinv_Pzu")
+    )
+
+
+def fixes_leading_jerks(A: np.ndarray, n_fixed: int) -> bool:
+    """Whether ``A`` is (16c)'s ``[e_j', 0; 0, e_j']``, j < n_fixed (the kernel's A rows)."""
+    if A.ndim != 2 or A.shape[0] != 2 * n_fixed or A.shape[1] % 2:
+        return False
+    N = A.shape[1] // 2
+    ref = np.zeros_like(A)
+    j = np.arange(n_fixed)
+    ref[j, j] = 1.0
+    ref[n_fixed + j, N + j] = 1.0
+    return bool(np.array_equal(A, ref))
+
+
+def warm_up() -> None:
+    """Compile the kernel (or load it from numba's cache) on a tiny problem, outside any timing."""
+    B = np.eye(2)
+    ks = np.array([0, 1], dtype=np.intp)
+    nrm = np.array([[1.0, 0.0], [0.0, 1.0]])
+    x, lam, z = np.empty(4), np.empty(3), np.empty(2)
+    # windows share their read-only row layout (``WindowFrame``): both kinds of arrays
+    ks_ro, nrm_ro = ks.copy(), nrm.copy()
+    ks_ro.flags.writeable = nrm_ro.flags.writeable = False
+    for rows, normals in ((ks, nrm), (ks_ro, nrm_ro)):
+        for check in (True, False):
+            _first_subproblem(
+                np.ones(4), np.ones(2), np.zeros(2), B, B, B, B, rows, normals,
+                np.array([0], dtype=np.intp), 1, 1e-9, 1e-10, check, x, lam, z,
+            )  # fmt: skip
