@@ -107,7 +107,7 @@ def test_fixes_leading_jerks(rollouts):
     assert ad._kernel_ok(qp)
 
 
-@pytest.mark.parametrize("variant", ["floor", "oracle", "guess"])
+@pytest.mark.parametrize("variant", ["floor", "oracle", "guess", "cold"])
 def test_compiled_and_python_variants_agree(rollouts, variant):
     """The adapter with and without the kernel: same statuses, iterations, working sets, x."""
     for name in ("nominal", "variable-perturbed", "fast"):
@@ -136,3 +136,25 @@ def test_a_worker_gets_the_structure_with_shared_matrices(rollouts):
         for w in ro.windows[:3]:
             out = ad.solve(w.qp, None, None)
             assert out.reason == f"structure m={w.qp.structure.m} shared=True"
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_compiled_feasible_point_is_eq_14(rollouts, name):
+    """walkqp.solver.feasible: the same U0 and kept rows as hotstart.feasible_point (III-D)."""
+    from walkqp.solver import feasible
+    from walkqp.solver.hotstart import feasible_point
+
+    ro = rollouts(name)
+    rng = np.random.default_rng(2)
+    for w in ro.windows[::3]:
+        qp = w.qp
+        active = np.unique(np.asarray(w.active, dtype=np.intp))
+        m = qp.h.shape[0]
+        many = np.unique(np.concatenate([active, rng.choice(m, 12, replace=False)]))
+        for rows in (active, many, np.zeros(0, dtype=np.intp)):
+            x_ref, kept_ref = feasible_point(qp, rows, qp.geometry)
+            x, kept = feasible.feasible_point(qp, rows, qp.geometry)
+            where = f"{name} window {qp.index}, rows {rows.tolist()}"
+            assert np.array_equal(kept, kept_ref), where
+            assert np.allclose(x, x_ref, rtol=1e-12, atol=1e-12), where
+    assert feasible.feasible_point(qp, np.array([5, 3]), qp.geometry) is None  # not sorted

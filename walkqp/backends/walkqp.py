@@ -40,7 +40,14 @@ from walkqp.backends.budget import Budget, budget_settings
 from walkqp.backends.contract import SolveOutcome
 from walkqp.mpc.closedloop import quadprog_solver
 from walkqp.mpc.qp import WindowQP
-from walkqp.solver import compiled, solve_active_set, solve_equality, solve_working_set
+from walkqp.solver import (
+    compiled,
+    feasible,
+    solve_active_set,
+    solve_equality,
+    solve_working_set,
+    structured,
+)
 from walkqp.solver.hotstart import feasible_point, guess_active_set
 from walkqp.solver.result import ActiveSetResult
 from walkqp.solver.sampled import SampledRows
@@ -80,8 +87,6 @@ class HomegrownAdapter:
         #: the compiled first subproblem (:mod:`walkqp.solver.compiled`) on structured windows
         self.compiled = bool(opts.pop("compiled", True)) and self.structured
         self._fixed_ok: dict[int, tuple[np.ndarray, bool]] = {}
-        if self.compiled:
-            compiled.warm_up()  # compile (or load) the kernel now, never in a timed solve
 
     def _kernel_ok(self, qp: WindowQP) -> bool:
         """Whether the compiled kernel applies to ``qp``: structured rows, the block data,
@@ -212,12 +217,12 @@ class HomegrownAdapter:
                 feas_tol=self._feas_tol, dual_tol=self._dual_tol,
             )  # fmt: skip
         if res is None:
-            G = self._constraints(qp) if G is None else G
-            x0, kept = feasible_point(qp, rows, geo)
+            fp = feasible.feasible_point(qp, rows, geo) if kernel else None
+            x0, kept = feasible_point(qp, rows, geo) if fp is None else fp
             res = self._run(qp, x0, kept, G)
         if res.status == "infeasible_start" and len(kept):
             note = "fallback: the guessed initial point was infeasible, cold start"
-            x0, kept = feasible_point(qp, np.zeros(0, dtype=int), geo)
+            x0, kept = feasible_point(qp, np.zeros(0, dtype=np.intp), geo)
             res = self._run(qp, x0, kept, G)
         t1 = time.perf_counter_ns()
         if self.variant == "guess" and prev_ws is None:
@@ -245,7 +250,18 @@ class HomegrownAdapter:
         )
 
     def _run(self, qp: WindowQP, x0: np.ndarray, kept: np.ndarray, G: Any):
-        """The primal active-set solve from ``x0`` and ``kept``, with the precomputed factors."""
+        """The primal active-set solve from ``x0`` and ``kept``, with the precomputed factors.
+
+        Compiled in the window's structure (:func:`walkqp.solver.structured.solve_structured`)
+        when the kernel applies, else :func:`solve_active_set` on G (dense or sampled).
+        """
+        if G is None or (self._kernel_ok(qp) and structured.supports(qp.precomputed)):
+            return structured.solve_structured(
+                qp.q, qp.h, qp.b, qp.layout.n_fixed if qp.A is not None else 0, qp.structure,
+                qp.precomputed, x0=x0, working_set=kept, max_iter=self.max_iter,
+                time_limit=self.time_limit, G=G, chol=qp.chol, chol_inv=qp.precomputed.chol_inv,
+                A=qp.A, **self.options,
+            )  # fmt: skip
         return solve_active_set(
             None, qp.q, G, qp.h, qp.A, qp.b, x0=x0, working_set=kept, chol=qp.chol,
             chol_inv=qp.precomputed.chol_inv, max_iter=self.max_iter, time_limit=self.time_limit, **self.options,

@@ -59,7 +59,7 @@ class SamplingData:
         ``[a_x Pzu_k, a_y Pzu_k]`` (eq. 5, 9, 10), becomes through P^-1, per axis.
     Pzu_Hinv_Pzu : (N, N) ``Pzu H1^-1 Pzu'`` (symmetric): the Schur complement
         ``C P^-1 C'`` of two such rows r, s is ``(a_r . a_s) (Pzu H1^-1 Pzu')[k_r, k_s]``.
-    Pzu_T : (N, N) ``Pzu'`` C-contiguous (column sweeps of the triangular product Z = Pzu U).
+    H_block : (N, N) H1, the diagonal block of H (C-contiguous).
     Qs, Qr : (N, 3), (N, N): per axis ``g = Qs x_hat + Qr S_ref``.
     Pzu_inv : (N, N) inverse of Pzu (the paper's Pu^-1 per axis).
     Pzu_inv_Pzs : (N, 3) ``Pzu^-1 Pzs`` so that U0 = Pzu^-1 Z^f - Pzu^-1 Pzs x_hat (14).
@@ -79,7 +79,7 @@ class SamplingData:
     Hinv_block: np.ndarray | None = None
     Pzu_Hinv: np.ndarray | None = None
     Pzu_Hinv_Pzu: np.ndarray | None = None
-    Pzu_T: np.ndarray | None = None
+    H_block: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -111,12 +111,12 @@ def precompute(sampling_id: int, intervals: tuple[float, ...], sc: Scenario) -> 
         Hinv=scipy.linalg.block_diag(Hinv1, Hinv1),
         Qs=a * pred.Pvu.T @ pred.Pvs + b * pred.Ppu.T @ pred.Pps,
         Qr=-b * pred.Ppu.T,
-        Pzu_inv=Pzu_inv,
+        Pzu_inv=np.ascontiguousarray(Pzu_inv),
         Pzu_inv_Pzs=Pzu_inv @ pred.Pzs,
         Hinv_block=np.ascontiguousarray(Hinv1),
         Pzu_Hinv=PH,
         Pzu_Hinv_Pzu=np.ascontiguousarray((PHP + PHP.T) / 2),
-        Pzu_T=np.ascontiguousarray(pred.Pzu.T),
+        H_block=np.ascontiguousarray(H1),
     )
 
 

@@ -34,13 +34,44 @@ per window; the Python versions stay the reference and the general path.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+
+# explicit signatures: compiled (or loaded from numba's cache) at import, never in a
+# timed solve.  Each kernel has two: the window's row layout (row samples, normals,
+# edges, polygons) read-only, as windows built in this process share it frozen
+# (``WindowFrame``), or writable, as after a pipe; every other array is writable.
+# Exact types keep numba's dispatch on its fast path (a conversion costs microseconds).
+F1 = types.Array(types.float64, 1, "C")
+F2 = types.Array(types.float64, 2, "C")
+I1 = types.Array(types.int64, 1, "C")
+F1W, I1W = F1, I1  # outputs (always writable)
+#: placeholders for the layout arrays in :func:`signatures`
+LAYOUT_I1, LAYOUT_F2 = "layout_i1", "layout_f2"
 
 #: kernel return codes
 OPTIMAL, INFEASIBLE, WORKING_ROW, EQUALITY, NEGATIVE, SINGULAR, TOO_MANY, OUT_OF_RANGE = range(8)
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+def signatures(ret: object, *args: object) -> list:
+    """The two signatures of a kernel: layout arrays (``LAYOUT_*``) writable, then read-only."""
+    out = []
+    for ro in (False, True):
+        sub = {
+            LAYOUT_I1: types.Array(types.int64, 1, "C", readonly=ro),
+            LAYOUT_F2: types.Array(types.float64, 2, "C", readonly=ro),
+        }
+        out.append(ret(*[sub.get(a, a) if isinstance(a, str) else a for a in args]))
+    return out
+
+
+@njit(
+    signatures(
+        types.Tuple((types.int64, types.float64)),
+        F1, F1, F1, F2, F2, F2, F2, LAYOUT_I1, LAYOUT_F2, I1, types.int64, types.float64,
+        types.float64, types.boolean, F1W, F1W, F1W,
+    ),
+    cache=True, nogil=True, fastmath=True,
+)  # fmt: skip
 def _first_subproblem(
     q: np.ndarray,
     h: np.ndarray,
@@ -293,20 +324,3 @@ def fixes_leading_jerks(A: np.ndarray, n_fixed: int) -> bool:
     ref[j, j] = 1.0
     ref[n_fixed + j, N + j] = 1.0
     return bool(np.array_equal(A, ref))
-
-
-def warm_up() -> None:
-    """Compile the kernel (or load it from numba's cache) on a tiny problem, outside any timing."""
-    B = np.eye(2)
-    ks = np.array([0, 1], dtype=np.intp)
-    nrm = np.array([[1.0, 0.0], [0.0, 1.0]])
-    x, lam, z = np.empty(4), np.empty(3), np.empty(2)
-    # windows share their read-only row layout (``WindowFrame``): both kinds of arrays
-    ks_ro, nrm_ro = ks.copy(), nrm.copy()
-    ks_ro.flags.writeable = nrm_ro.flags.writeable = False
-    for rows, normals in ((ks, nrm), (ks_ro, nrm_ro)):
-        for check in (True, False):
-            _first_subproblem(
-                np.ones(4), np.ones(2), np.zeros(2), B, B, B, B, rows, normals,
-                np.array([0], dtype=np.intp), 1, 1e-9, 1e-10, check, x, lam, z,
-            )  # fmt: skip
