@@ -221,13 +221,6 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
         t_all = np.where(np.isfinite(t_all), t_all, time_limit)
         it = pd.to_numeric(g["iterations"], errors="coerce")
         err = pd.to_numeric(g["objective_error"], errors="coerce")
-        step = pd.to_numeric(ok["step_s"], errors="coerce") if "step_s" in ok else pd.Series([])
-        build = (
-            pd.to_numeric(g["window_build_s"], errors="coerce")
-            if "window_build_s" in g
-            else pd.Series([])
-        )
-        n_rounds = int(pd.to_numeric(g["round"]).nunique()) if "round" in g else 1
         rows.append(
             {
                 "backend": b,
@@ -244,16 +237,36 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
                 "iterations_mean": float(it.mean()) if it.notna().any() else math.nan,
                 "iterations_max": float(it.max()) if it.notna().any() else math.nan,
                 "objective_error_max": float(err.max()) if err.notna().any() else math.nan,
-                "rounds": n_rounds,
-                "time_p99_s": float(t_ok.quantile(0.99)) if len(t_ok) else math.nan,
-                "window_build_median_s": float(build.median()) if build.notna().any() else math.nan,
-                "step_median_s": float(step.median()) if step.notna().any() else math.nan,
-                "step_p99_s": float(step.quantile(0.99)) if step.notna().any() else math.nan,
+                **step_statistics(g, ok),
                 "harness_median_s": _harness_median(ok),
                 **({"budget": key[3]} if by_budget else {}),
             }
         )
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS + (["budget"] if by_budget else []))
+
+
+def step_statistics(rows: pd.DataFrame, ok: pd.DataFrame) -> dict[str, float]:
+    """The round count, p99 solve time and the step statistics of one entry.
+
+    ``rows`` are all its windows, ``ok`` the successful ones.  The step is the
+    controller's whole update, ``step_s = window_build_s + solve``: its median
+    and p99 are over the successful windows, the build's median over all.
+    Columns a table predates give NaN.
+    """
+
+    def col(name: str, g: pd.DataFrame) -> pd.Series:
+        if name not in g:
+            return pd.Series([], dtype=float)
+        return pd.to_numeric(g[name], errors="coerce").dropna()
+
+    t, step, build = col("time_median_s", ok), col("step_s", ok), col("window_build_s", rows)
+    return {
+        "rounds": int(pd.to_numeric(rows["round"]).nunique()) if "round" in rows else 1,
+        "time_p99_s": float(t.quantile(0.99)) if len(t) else math.nan,
+        "window_build_median_s": float(build.median()) if len(build) else math.nan,
+        "step_median_s": float(step.median()) if len(step) else math.nan,
+        "step_p99_s": float(step.quantile(0.99)) if len(step) else math.nan,
+    }
 
 
 def _harness_median(ok: pd.DataFrame) -> float:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from walkqp.bench.rows import step_statistics
 from walkqp.mpc.closedloop import TRAJECTORY_COLUMNS
 
 #: the paper's scenarios and their roles
@@ -248,27 +249,9 @@ def summarize_windows(windows: pd.DataFrame) -> pd.DataFrame:
             "time_shgeom_s": shifted_geometric_mean(tt.to_numpy()),
             "iterations_mean": it.mean(), "iterations_max": it.max(),
             "objective_error_max": pd.to_numeric(g["objective_error"], errors="coerce").max(),
-            **_step_summary(g, ok, tt),
+            **step_statistics(g, g[ok]),
         })  # fmt: skip
     return pd.DataFrame(out, columns=list(SUMMARY_COLUMNS + STEP_SUMMARY_COLUMNS))
-
-
-def _step_summary(g: pd.DataFrame, ok: pd.Series, tt: pd.Series) -> dict[str, float]:
-    """The step statistics of one entry's rows (NaN where the table predates them)."""
-
-    def col(name: str, rows: pd.DataFrame) -> pd.Series:
-        if name not in rows:
-            return pd.Series([], dtype=float)
-        return pd.to_numeric(rows[name], errors="coerce").dropna()
-
-    step, build = col("step_s", g[ok]), col("window_build_s", g)
-    return {
-        "rounds": int(pd.to_numeric(g["round"]).nunique()) if "round" in g else 1,
-        "time_p99_s": tt.quantile(0.99) if len(tt) else math.nan,
-        "window_build_median_s": build.median() if len(build) else math.nan,
-        "step_median_s": step.median() if len(step) else math.nan,
-        "step_p99_s": step.quantile(0.99) if len(step) else math.nan,
-    }
 
 
 def shifted_geometric_mean(t: np.ndarray, shift: float = 1e-5) -> float:
