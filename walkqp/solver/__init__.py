@@ -11,12 +11,18 @@ module            what it holds
 ``result``        :class:`ActiveSetResult` and the status values
 ``frontend``      :func:`solve_qp`, the qpsolvers-style entry point
 ``kkt``           KKT residuals
+``sampled``       :class:`SampledRows`, G = E (I_2 (x) Pzu) without the dense G
+``compiled``      the first subproblem on W in the walking structure (numba)
+``structured``    the whole method in that structure, compiled (same rules, iterates)
+``feasible``      the feasible point (III-D, eq. 14), compiled
 ``hotstart``      the sliding active-set guess (III-C) and the feasible point (III-D)
 ================  ===========================================================
 
-The solver knows nothing of walking: it takes (P, q, G, h, A, b) and optional
-precomputed factors.  Only :mod:`hotstart` reads the window layout of
-:mod:`walkqp.mpc`.
+The Python solver knows nothing of walking: it takes (P, q, G, h, A, b) and
+optional precomputed factors.  :mod:`compiled` and :mod:`structured` read a
+window's row structure (sample, normal per row) and the blocks its sampling
+sequence precomputes; :mod:`hotstart` and :mod:`feasible` read the window
+layout of :mod:`walkqp.mpc`.
 """
 
 from walkqp.solver.activeset import solve_active_set
