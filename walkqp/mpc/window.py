@@ -33,7 +33,7 @@ import numpy as np
 import scipy.linalg
 
 from walkqp.mpc.gait import Timeline, geometry_table
-from walkqp.mpc.lazy import Deferred
+from walkqp.mpc.lazy import Deferred, Template
 from walkqp.mpc.model import Prediction, predictions
 from walkqp.mpc.qp import WindowLayout, WindowQP
 from walkqp.mpc.sampling import SamplingError, SamplingScheme
@@ -112,6 +112,29 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+#: the fields of a WindowQP that change from window to window of one frame
+_VARYING = ("q", "G", "h", "b", "index", "t", "state", "name", "structure")
+
+
+def _hq_matrix(
+    h_state: np.ndarray, offsets: np.ndarray, Qs: np.ndarray, q_ref: np.ndarray
+) -> np.ndarray:
+    """The (7, m + 2N) matrix M with ``[x_hat.ravel(), 1] @ M = [h, q]`` (eq. 10, 12).
+
+    With ``s = x_hat.ravel()`` (C order of the (3, 2) state: ``s[2 i + a]`` is
+    entry i of axis a), ``h = offsets - h_state s`` and
+    ``q[a N + j] = sum_i Qs[j, i] s[2 i + a] + q_ref[a, j]``.
+    """
+    m, N = offsets.shape[0], Qs.shape[0]
+    M = np.zeros((7, m + 2 * N))
+    M[:6, :m] = -h_state.T
+    M[6, :m] = offsets
+    for a in range(2):
+        M[a:6:2, m + a * N : m + (a + 1) * N] = Qs.T
+    M[6, m:] = q_ref.reshape(-1)
+    return M
+
+
 @dataclass(frozen=True)
 class WindowFrame:
     """The state-independent part of one window (see :meth:`WindowBuilder.frame`).
@@ -132,6 +155,19 @@ class WindowFrame:
         (C order of the (3, 2) state), so ``h = b - h_state @ state.ravel()``.
     q_ref : (2, N) ``S_ref' Qr'``: the reference's part of the gradient (12),
         S_ref the centre of each sample's polygon (eq. 11).
+    hq : (7, m + 2N) h and q as one product: with ``s = [x_hat.ravel(), 1]``
+        (the state's 6 entries in C order, then 1), ``s @ hq = [h, q]``.
+        Column r < m is ``[-h_state[r], offsets[r]]``; column ``m + a N + j``
+        (axis a, sample j) holds ``Qs[j, i]`` at entry ``2 i + a`` and
+        ``q_ref[a, j]`` at entry 6, so ``q^a = Qs x_hat^a + Qr S_ref^a`` (12).
+    make_G : the window's dense G, a fresh array per call (one gather from
+        the row table, or the broadcast product): a :class:`Deferred` that
+        every window of the frame shares, as its lazy G or called at once.
+    structure : :class:`Template` of the frame's
+        :class:`walkqp.mpc.structure.WindowStructure` (all but the state).
+    templates : n_fixed -> :class:`Template` of the frame's
+        :class:`walkqp.mpc.qp.WindowQP` (P, A, layout, sampling id,
+        precomputed data, geometry), made with the layout.
     """
 
     sampling_id: int
@@ -147,6 +183,10 @@ class WindowFrame:
     table_rows: np.ndarray | None
     h_state: np.ndarray
     q_ref: np.ndarray
+    hq: np.ndarray
+    make_G: Deferred
+    structure: Template
+    templates: dict[int, Template]
 
 
 class WindowBuilder:
@@ -156,9 +196,10 @@ class WindowBuilder:
     :class:`SamplingData` and a :class:`walkqp.mpc.structure.RowTable` of every
     dense constraint row ``[a_x Pzu_k, a_y Pzu_k]`` (each distinct gait normal
     a, each sample k); per window time, a :class:`WindowFrame`.  On-line,
-    :meth:`build` is a few vector operations: the rows of the window are
-    gathered from the table, ``h`` and ``q`` are small products with the
-    state.
+    :meth:`build` is one product and two objects: ``[h, q]`` is the state
+    times the frame's (7, m + 2N) matrix, the window and its structure are
+    made from the frame's templates (:class:`walkqp.mpc.lazy.Template`), and
+    the dense G is one gather of the table's rows (at once, or on first read).
 
     Parameters
     ----------
@@ -206,6 +247,9 @@ class WindowBuilder:
         self.edges = EdgeTable.from_timeline(timeline)
         self._centres_T = np.ascontiguousarray(self.edges.centres.T)  # (2, n_phases)
         self.geometry = geometry_table(timeline)
+        # [x_hat.ravel(), 1]: the state as the products of build() read it
+        self._s = np.ones(7)
+        self._s_state = self._s[:6].reshape(3, 2)
 
     def data(self, sampling_id: int) -> SamplingData:
         """The precomputed matrices of a sampling id (computed on first use)."""
@@ -283,10 +327,7 @@ class WindowBuilder:
                 continue
             # the rollout fixes the jerks applied since t0, one per control period
             n_fixed = 0 if t_now is None else int(round((t_now - t0) / dt))
-            if n_fixed not in f.layouts:
-                f.layouts[n_fixed] = self._layout(f, n_fixed)
-            if n_fixed:
-                self.fixed_rows(f.data.N, n_fixed)
+            self._template(f, n_fixed)  # its layout, and A with fixed jerks
         return len(self._data)
 
     @property
@@ -313,7 +354,9 @@ class WindowBuilder:
         per axis.  The returned QP carries ``structure``
         (:class:`walkqp.mpc.structure.WindowStructure`).  Windows built at the
         same ``(t0, t_now)`` share their (frozen, read-only) layout and row
-        data; P is the sequence's H; q, G, h, A, b are new arrays.
+        data; P is the sequence's H and A (16c) the shared rows of its size;
+        q, G, h, b and the state are new arrays (h and q the two disjoint
+        parts of one product).
 
         Parameters
         ----------
@@ -330,52 +373,12 @@ class WindowBuilder:
         f = self._frames.get((t0, t_now))
         if f is None:
             f = self.frame(t0, t_now)
-        d = f.data
-        pred = d.pred
-        state = np.array(state, float)
-        row_sample = f.pattern.row_sample
-        # G: one gather of precomputed rows [a_x Pzu_k, a_y Pzu_k] (now or on first read)
-        if f.table is not None:
-            make_G = partial(f.table.rows.take, f.table_rows, 0)
-        else:
-            make_G = partial(dense_rows, f.normals, pred.Pzu, row_sample)
-        G = Deferred(make_G) if (self.lazy_G if lazy_G is None else lazy_G) else make_G()
-        # h_r = b_r - a_r . (Pzs_k [x_hat, y_hat]) as one product with the state's 6 entries
-        h = f.offsets - f.h_state @ state.reshape(6)
-        # gradient (12), both axes at once as rows: [q^x; q^y] = x_hat' Qs' + S_ref' Qr'
-        q = (state.T @ self._qt[f.sampling_id][0] + f.q_ref).reshape(-1)
-        A = b = None
-        n_fixed = 0
+        b = None
         if fixed is not None and len(fixed):
-            n_fixed = len(fixed)
-            A = self.fixed_rows(d.N, n_fixed)
             b = np.array(fixed, dtype=float).T.reshape(-1)  # [u^x_0..; u^y_0..], own copy
-        layout = f.layouts.get(n_fixed)
-        if layout is None:
-            layout = f.layouts[n_fixed] = self._layout(f, n_fixed)
-        return WindowQP(
-            P=d.H,
-            q=q,
-            G=G,
-            h=h,
-            A=A,
-            b=b,
-            layout=layout,
-            index=index,
-            t=float(t_now if t_now is not None else t0),
-            state=state,
-            sampling_id=f.sampling_id,
-            precomputed=d,
-            geometry=self.geometry,
-            name=name,
-            structure=WindowStructure(
-                row_sample=row_sample,
-                normals=f.normals,
-                offsets=f.offsets,
-                Pzu=pred.Pzu,
-                Pzs=pred.Pzs,
-                state=state,
-            ),
+        t = float(t_now if t_now is not None else t0)
+        return self._assemble(
+            f, state, index, t, b, name, self.lazy_G if lazy_G is None else lazy_G
         )
 
     def rebuild(self, qp: WindowQP, lazy_G: bool | None = None) -> WindowQP:
@@ -383,20 +386,71 @@ class WindowBuilder:
 
         The grid start is ``t0 = t_1 - T_1`` of the layout; a window with fixed
         jerks (``fast``, eq. 16c) gets them back from its equality rows
-        ``U^x_j = b_j``, ``U^y_j = b_{n + j}``.
+        ``U^x_j = b_j``, ``U^y_j = b_{n + j}`` (b itself, copied: it is the
+        ``[u^x_0..; u^y_0..]`` that :meth:`build` makes of them).  The same
+        window as ``build(t0, qp.state, index=qp.index, t_now=..., fixed=...,
+        name=qp.name)``.
         """
         lay = qp.layout
         t0 = float(lay.sample_times[0] - lay.intervals[0])
         n = lay.n_fixed
+        b = None
         if n and qp.b is not None:
-            fixed = np.column_stack([qp.b[:n], qp.b[n : 2 * n]])
-            return self.build(
-                t0, qp.state, index=qp.index, t_now=qp.t, fixed=fixed, name=qp.name, lazy_G=lazy_G
-            )
-        # as the rollout calls it: fast sampling always passes t_now (= t0 at a
-        # regular instant), the others never
-        t_now = qp.t if self.scheme.substeps > 1 else None
-        return self.build(t0, qp.state, index=qp.index, t_now=t_now, name=qp.name, lazy_G=lazy_G)
+            t_now: float | None = qp.t
+            b = np.array(qp.b[: 2 * n], dtype=float)
+        else:
+            # as the rollout calls it: fast sampling always passes t_now (= t0 at a
+            # regular instant), the others never
+            t_now = qp.t if self.scheme.substeps > 1 else None
+        f = self._frames.get((t0, t_now))
+        if f is None:
+            f = self.frame(t0, t_now)
+        t = float(t_now if t_now is not None else t0)
+        lazy = self.lazy_G if lazy_G is None else lazy_G
+        return self._assemble(f, qp.state, qp.index, t, b, qp.name, lazy)
+
+    def _assemble(
+        self,
+        f: WindowFrame,
+        state: np.ndarray,
+        index: int,
+        t: float,
+        b: np.ndarray | None,
+        name: str,
+        lazy_G: bool,
+    ) -> WindowQP:
+        """The window of frame ``f`` from ``state``: two small products, two objects.
+
+        ``[h, q] = [x_hat.ravel(), 1] @ f.hq`` (one product for both:
+        ``h_r = b_r - a_r . Z0_k``, ``q = Qs x_hat + Qr S_ref`` per axis, eq. 12);
+        h and q are the two parts of one new array.  G is the frame's shared
+        :class:`Deferred` (lazy) or its result (a new array); the window and
+        its structure are made from the frame's templates.  ``b`` (2 n_fixed,)
+        is the window's own right-hand side of the fixed-jerk rows or None.
+        """
+        state = np.array(state, dtype=float)
+        if state.shape != (3, 2):
+            raise ValueError(f"state: shape {state.shape}, expected (3, 2)")
+        self._s_state[...] = state
+        hq = self._s.dot(f.hq)
+        m = f.offsets.shape[0]
+        n_fixed = 0 if b is None else b.shape[0] // 2
+        tmpl = f.templates.get(n_fixed)
+        if tmpl is None:
+            tmpl = self._template(f, n_fixed)
+        return tmpl.new(
+            {
+                "q": hq[m:],
+                "G": f.make_G if lazy_G else f.make_G(),
+                "h": hq[:m],
+                "b": b,
+                "index": index,
+                "t": t,
+                "state": state,
+                "name": name,
+                "structure": f.structure.new({"state": state}),
+            }
+        )
 
     def fixed_rows(self, N: int, n_fixed: int) -> np.ndarray:
         """A of the equality rows (16c) fixing the first ``n_fixed`` jerks per axis.
@@ -411,6 +465,25 @@ class WindowBuilder:
             A[n_fixed + np.arange(n_fixed), N + np.arange(n_fixed)] = 1.0
             A = self._fixed_rows[(N, n_fixed)] = _readonly(A)
         return A
+
+    def _template(self, f: WindowFrame, n_fixed: int) -> Template:
+        """The frame's layout and window template for ``n_fixed`` fixed jerks (made once)."""
+        tmpl = f.templates.get(n_fixed)
+        if tmpl is None:
+            layout = f.layouts.get(n_fixed)
+            if layout is None:
+                layout = f.layouts[n_fixed] = self._layout(f, n_fixed)
+            d = f.data
+            shared = {
+                "P": d.H,
+                "A": self.fixed_rows(d.N, n_fixed) if n_fixed else None,
+                "layout": layout,
+                "sampling_id": f.sampling_id,
+                "precomputed": d,
+                "geometry": self.geometry,
+            }
+            tmpl = f.templates[n_fixed] = Template(WindowQP, shared, _VARYING)
+        return tmpl
 
     @staticmethod
     def _layout(f: WindowFrame, n_fixed: int) -> WindowLayout:
@@ -450,7 +523,19 @@ class WindowBuilder:
         pat = self.pattern(sid, phase, first)
         p0 = int(phase[0])
         flat = pat.rel_flat + e.start[p0]  # each row's index in the edge table
-        normals = e.normals.take(flat, axis=0)
+        normals = _readonly(e.normals.take(flat, axis=0))
+        offsets = _readonly(e.offsets.take(flat))
+        row_sample = pat.row_sample
+        # row r: [a_x Pzs_k0, a_y Pzs_k0, a_x Pzs_k1, ...] against state.ravel()
+        h_state = (d.pred.Pzs[row_sample][:, :, None] * normals[:, None, :]).reshape(-1, 6)
+        q_ref = self._centres_T.take(phase, axis=1) @ self._qt[sid][1]
+        table_rows = None if table is None else table.edge_row[flat] + row_sample
+        if table is not None:
+            make_G = Deferred(partial(table.rows.take, table_rows, 0))
+        else:
+            make_G = Deferred(partial(dense_rows, normals, d.pred.Pzu, row_sample))
+        shared = {"row_sample": row_sample, "normals": normals, "offsets": offsets}
+        shared.update(Pzu=d.pred.Pzu, Pzs=d.pred.Pzs)
         f = WindowFrame(
             sampling_id=sid,
             data=d,
@@ -460,14 +545,15 @@ class WindowBuilder:
             pattern=pat,
             row_polygon=_readonly(pat.rel_polygon + p0),
             layouts={},
-            normals=_readonly(normals),
-            offsets=_readonly(e.offsets.take(flat)),
-            table_rows=None if table is None else table.edge_row[flat] + pat.row_sample,
-            # row r: [a_x Pzs_k0, a_y Pzs_k0, a_x Pzs_k1, ...] against state.ravel()
-            h_state=_readonly(
-                (d.pred.Pzs[pat.row_sample][:, :, None] * normals[:, None, :]).reshape(-1, 6)
-            ),
-            q_ref=_readonly(self._centres_T.take(phase, axis=1) @ self._qt[sid][1]),
+            normals=normals,
+            offsets=offsets,
+            table_rows=table_rows,
+            h_state=_readonly(h_state),
+            q_ref=_readonly(q_ref),
+            hq=_readonly(_hq_matrix(h_state, offsets, d.Qs, q_ref)),
+            make_G=make_G,
+            structure=Template(WindowStructure, shared, ("state",)),
+            templates={},
         )
         if len(self._frames) >= self.max_patterns:
             del self._frames[next(iter(self._frames))]
