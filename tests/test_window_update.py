@@ -9,6 +9,7 @@ and read its dense G (lazy or not) as a fresh array.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import pickle
 
@@ -71,6 +72,12 @@ def test_every_window_owns_its_arrays_and_reads_a_fresh_G(rollouts):
     back = pickle.loads(pickle.dumps(e))
     assert np.array_equal(back.G, a.G) and np.array_equal(back.q, q0)
     assert np.array_equal(back.h, e.h) and not np.shares_memory(back.h, back.q)
+    # windows that share the frame's Deferred travel with a G each, and stay unbuilt
+    c, e = b.rebuild(src, lazy_G=True), b.rebuild(src, lazy_G=True)
+    for c2, e2 in (pickle.loads(pickle.dumps([c, e])), copy.deepcopy([c, e])):
+        assert is_built(c2, "G") and is_built(e2, "G") and c2.G is not e2.G
+        assert np.array_equal(c2.G, a.G) and np.array_equal(e2.G, a.G)
+    assert not is_built(c, "G") and not is_built(e, "G")
 
 
 def test_h_and_q_are_the_one_product_of_the_frame(rollouts):
@@ -132,3 +139,13 @@ def test_template_refuses_what_init_does_and_new_would_skip():
         Template(_Plain, {"a": 1}, ("a",))  # both shared and varying
     with pytest.raises(TypeError, match="shared"):
         Template(_Plain, {"z": 1}, ("a",))  # not a field
+
+
+def test_precompute_all_after_a_rollout_keeps_its_frames_and_layouts(rollouts):
+    ro = rollouts("variable")
+    b = ro.builder
+    frames = dict(b._frames)
+    b.precompute_all()
+    assert all(b._frames[k] is f for k, f in frames.items())
+    for w in ro.windows[::31]:
+        assert b.rebuild(w.qp).layout is w.qp.layout

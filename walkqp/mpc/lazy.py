@@ -66,6 +66,21 @@ def is_built(obj: Any, name: str) -> bool:
     return not isinstance(obj.__dict__.get(name), Deferred)
 
 
+def built_state(obj: Any) -> dict[str, Any]:
+    """``obj.__dict__`` with every :class:`Deferred` value replaced by a fresh build of it.
+
+    The ``__getstate__`` of a class with :class:`DenseField` fields: a pickle
+    or a deep copy carries arrays, each instance its own (one
+    :class:`Deferred` may be shared by many instances, and a pickle memoizes
+    by object: pickled as itself it would come back as one array shared by
+    all of them), and the instance's own field stays unbuilt.
+    """
+    state = obj.__dict__
+    if any(isinstance(v, Deferred) for v in state.values()):
+        state = {k: v() if isinstance(v, Deferred) else v for k, v in state.items()}
+    return state
+
+
 _new = object.__new__
 _set = object.__setattr__
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from walkqp.mpc.lazy import DenseField
+from walkqp.mpc.lazy import DenseField, built_state
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,8 @@ class WindowQP:
     G, h : the ZMP constraints (10) as ``G U <= h`` (``G = -Ebar``,
         ``h = ebar``).  G may be given as a :class:`walkqp.mpc.lazy.Deferred`: it
         is then built on its first read (pickles, copies and
-        ``dataclasses.replace`` carry the built array).
+        ``dataclasses.replace`` carry the built array; a pickle or a copy
+        leaves the window's own G unbuilt).
     A, b : equality rows (fast sampling, eq. 16c) or ``None``.
     layout : WindowLayout
     index : int
@@ -143,6 +144,10 @@ class WindowQP:
     geometry: Any = field(default=None, repr=False, compare=False)
     name: str = ""
     structure: Any = field(default=None, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a lazy G travels built, a new array per window (walkqp.mpc.lazy.built_state)
+        return built_state(self)
 
     @property
     def n_vars(self) -> int:

@@ -510,7 +510,12 @@ class WindowBuilder:
         and row of the row table; cached per ``(t0, t_now)`` (up to
         ``max_patterns`` windows), so a window built again (a replay, or
         after :meth:`precompute_all`) only does the products with the state.
+        A cached frame is returned as it is: its windows keep sharing one
+        layout (and a later :meth:`precompute_all` does not replace it).
         """
+        f = self._frames.get((t0, t_now))
+        if f is not None:
+            return f
         sid = self.sequence(t0)
         d = self.data(sid)
         table = self.row_table(sid)
