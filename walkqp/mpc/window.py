@@ -216,6 +216,14 @@ class WindowBuilder:
         Return windows whose dense G is built on its first read (for a
         structured solver that reads ``qp.structure`` only).  Off by default:
         a dense backend would otherwise pay the gather inside its timed solve.
+
+    Notes
+    -----
+    A builder is for one thread: its caches are plain dicts, and :meth:`build`
+    writes the state into one scratch vector ``[x_hat.ravel(), 1]`` before
+    the product with the frame's matrix (a fresh vector per call would cost
+    about 0.5 us more).  Threads that build windows use a builder each (as
+    every closed-loop rollout makes its own).
     """
 
     def __init__(
