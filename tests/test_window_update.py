@@ -149,3 +149,19 @@ def test_precompute_all_after_a_rollout_keeps_its_frames_and_layouts(rollouts):
     assert all(b._frames[k] is f for k, f in frames.items())
     for w in ro.windows[::31]:
         assert b.rebuild(w.qp).layout is w.qp.layout
+
+
+def test_without_a_row_table_the_lazy_G_is_the_broadcast_product(rollouts):
+    from walkqp.mpc.window import WindowBuilder
+
+    ro = rollouts("fast")
+    tl, sch = ro.builder.timeline, ro.builder.scheme
+    small = WindowBuilder(
+        ro.scenario, tl, type(sch)(sch.config, sch.preview, tl), row_table_limit=0, lazy_G=True
+    )
+    for w in ro.windows[::41]:
+        c = small.rebuild(w.qp)
+        assert small.row_table(c.sampling_id) is None and not is_built(c, "G")
+        assert np.array_equal(c.G, w.qp.G) and np.array_equal(c.h, w.qp.h)
+        assert np.array_equal(c.q, w.qp.q) and (c.b is None) == (w.qp.b is None)
+        assert c.b is None or np.array_equal(c.b, w.qp.b)

@@ -427,7 +427,7 @@ class WindowBuilder:
         name: str,
         lazy_G: bool,
     ) -> WindowQP:
-        """The window of frame ``f`` from ``state``: two small products, two objects.
+        """The window of frame ``f`` from ``state``: one small product, two objects.
 
         ``[h, q] = [x_hat.ravel(), 1] @ f.hq`` (one product for both:
         ``h_r = b_r - a_r . Z0_k``, ``q = Qs x_hat + Qr S_ref`` per axis, eq. 12);
