@@ -237,7 +237,7 @@ def test_window_with_structure_pickles_and_keeps_its_matrices(rollouts):
     )
 
 
-def test_isolated_worker_gets_the_dense_window_without_its_structure(rollouts):
+def test_isolated_worker_gets_the_dense_window_and_a_light_structure(rollouts):
     from walkqp.backends import isolation, make_adapter
     from walkqp.backends.isolation import IsolatedAdapter
 
@@ -246,7 +246,11 @@ def test_isolated_worker_gets_the_dense_window_without_its_structure(rollouts):
         type("W", (), {"sent_windows": [], "sent_pre": None, "next_token": 0})(), wins[0]
     )
     sent = enc[2]
-    assert sent.structure is None and wins[0].structure is not None
+    st = wins[0].structure
+    # the structure travels without the (N, N) matrices the sampling data brings
+    assert sent.structure is not None and sent.structure.Pzu is None and sent.structure.Pzs is None
+    assert np.array_equal(sent.structure.row_sample, st.row_sample)
+    assert np.array_equal(sent.structure.normals, st.normals)
     assert np.array_equal(sent.G, wins[0].G) and np.array_equal(sent.h, wins[0].h)
     local = make_adapter("quadprog", "cold")
     with IsolatedAdapter("quadprog", "cold", time_limit=5.0) as ad:
