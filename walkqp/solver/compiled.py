@@ -64,15 +64,8 @@ def signatures(ret: object, *args: object) -> list:
     return out
 
 
-@njit(
-    signatures(
-        types.Tuple((types.int64, types.float64)),
-        F1, F1, F1, F2, F2, F2, F2, LAYOUT_I1, LAYOUT_F2, I1, types.int64, types.float64,
-        types.float64, types.boolean, F1W, F1W, F1W,
-    ),
-    cache=True, nogil=True, fastmath=True,
-)  # fmt: skip
-def _first_subproblem(
+@njit(cache=True, nogil=True, fastmath=True)
+def _first_core(
     q: np.ndarray,
     h: np.ndarray,
     b: np.ndarray,
@@ -91,7 +84,7 @@ def _first_subproblem(
     lam: np.ndarray,
     z: np.ndarray,
 ) -> tuple[int, float]:
-    """Kernel of :func:`first_subproblem` (its arguments; ``x``, ``lam``, ``z`` are outputs).
+    """The body of :func:`first_subproblem` (its arguments; ``x``, ``lam``, ``z`` are outputs).
 
     Returns (code, objective); ``lam`` holds [y; z_W] (qpsolvers' signs) in its
     first ``2 n_fixed + len(W)`` entries and ``z`` the multipliers of every row.
@@ -253,6 +246,121 @@ def _first_subproblem(
     return OPTIMAL, obj
 
 
+_FIRST_ARGS = (
+    F1,
+    F1,
+    F1,
+    F2,
+    F2,
+    F2,
+    F2,
+    LAYOUT_I1,
+    LAYOUT_F2,
+    I1,
+    types.int64,
+    types.float64,
+    types.float64,
+    types.boolean,
+    F1W,
+    F1W,
+    F1W,
+)
+
+
+@njit(
+    signatures(types.Tuple((types.int64, types.float64)), *_FIRST_ARGS),
+    cache=True, nogil=True, fastmath=True,
+)  # fmt: skip
+def _first_subproblem(
+    q,
+    h,
+    b,
+    B,
+    R,
+    Q,
+    M,
+    ks,
+    nrm,
+    W,
+    n_fixed,
+    feas_tol,
+    dual_tol,
+    check,
+    x,
+    lam,
+    z,
+):  # noqa: ANN001, ANN202
+    """Kernel of :func:`first_subproblem`."""
+    return _first_core(
+        q, h, b, B, R, Q, M, ks, nrm, W, n_fixed, feas_tol, dual_tol, check, x, lam, z
+    )
+
+
+@njit(
+    signatures(
+        types.Tuple((types.int64, types.float64, types.int64)),
+        I1, I1, I1, I1, I1, types.int64, I1W, *_FIRST_ARGS[:9], types.int64, types.float64,
+        types.float64, F1W, F1W, F1W,
+    ),
+    cache=True, nogil=True, fastmath=True,
+)  # fmt: skip
+def _guess_first(
+    prev_ws,
+    lo,
+    hi,
+    last,
+    base,
+    release,
+    rows,
+    q,
+    h,
+    b,
+    B,
+    R,
+    Q,
+    M,
+    ks,
+    nrm,
+    n_fixed,
+    feas_tol,
+    dual_tol,
+    x,
+    lam,
+    z,
+):  # noqa: ANN001, ANN202
+    """The guess from precomputed slide tables, then the first subproblem on it, in one call.
+
+    ``rows`` (m,) receives the guess, sorted: with n_K the rows of the previous
+    working set on its last sample, each row r goes to ``lo[r]`` (n_K <= 1) or
+    ``hi[r]`` (n_K >= 2) when >= 0, the state-free rows ``base`` are added and
+    ``release`` (if >= 0) removed (:class:`walkqp.solver.guessmap.PairMap`).
+    Returns (code, objective, number of guessed rows).
+    """
+    m = ks.shape[0]
+    n_last = 0
+    for i in range(prev_ws.shape[0]):
+        n_last += last[prev_ws[i]]
+    table = lo if n_last < 2 else hi
+    mark = np.zeros(m, np.bool_)
+    for i in range(prev_ws.shape[0]):
+        s = table[prev_ws[i]]
+        if s >= 0:
+            mark[s] = True
+    for i in range(base.shape[0]):
+        mark[base[i]] = True
+    if release >= 0:
+        mark[release] = False
+    kw = 0
+    for i in range(m):
+        if mark[i]:
+            rows[kw] = i
+            kw += 1
+    code, obj = _first_core(
+        q, h, b, B, R, Q, M, ks, nrm, rows[:kw], n_fixed, feas_tol, dual_tol, True, x, lam, z
+    )
+    return code, obj, kw
+
+
 def first_subproblem(
     q: np.ndarray,
     h: np.ndarray,
@@ -324,3 +432,40 @@ def fixes_leading_jerks(A: np.ndarray, n_fixed: int) -> bool:
     ref[j, j] = 1.0
     ref[n_fixed + j, N + j] = 1.0
     return bool(np.array_equal(A, ref))
+
+
+def guess_first(
+    prev_ws: np.ndarray,
+    tables: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int],
+    q: np.ndarray,
+    h: np.ndarray,
+    b: np.ndarray | None,
+    n_fixed: int,
+    structure: object,
+    data: object,
+    *,
+    feas_tol: float = 1e-9,
+    dual_tol: float = 1e-10,
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+    """The guess of III-C from its precomputed tables, then :func:`first_subproblem` on it.
+
+    ``tables`` = (lo, hi, last, base, release) of a
+    :class:`walkqp.solver.guessmap.PairMap` without a split-interval rule
+    (:meth:`~walkqp.solver.guessmap.PairMap.kernel_tables`); the guess is the
+    map's :meth:`~walkqp.solver.guessmap.PairMap.guess` of ``prev_ws``.
+
+    Returns (code, x, lam, z, objective, guessed rows).
+    """
+    lo, hi, last, base, release = tables
+    N = data.Hinv_block.shape[0]
+    m = structure.row_sample.shape[0]
+    rows = np.empty(m, dtype=np.intp)
+    x = np.empty(2 * N)
+    lam = np.empty(2 * n_fixed + m)
+    z = np.empty(m)
+    code, obj, kw = _guess_first(
+        prev_ws, lo, hi, last, base, release, rows, q, h, _EMPTY if b is None else b,
+        data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu, structure.Pzu, structure.row_sample,
+        structure.normals, n_fixed, feas_tol, dual_tol, x, lam, z,
+    )  # fmt: skip
+    return code, x, lam[: 2 * n_fixed + kw], z, obj, rows[:kw]
