@@ -12,11 +12,12 @@ module            what it holds
 ``frontend``      :func:`solve_qp`, the qpsolvers-style entry point
 ``kkt``           KKT residuals
 ``hotstart``      the sliding active-set guess (III-C) and the feasible point (III-D)
+``guessmap``      the same guess precomputed per pair of window layouts (look-ups)
 ================  ===========================================================
 
 The solver knows nothing of walking: it takes (P, q, G, h, A, b) and optional
-precomputed factors.  Only :mod:`hotstart` reads the window layout of
-:mod:`walkqp.mpc`.
+precomputed factors.  Only :mod:`hotstart` and :mod:`guessmap` read the window
+layout of :mod:`walkqp.mpc`.
 """
 
 from walkqp.solver.activeset import solve_active_set
