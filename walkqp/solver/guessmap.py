@@ -70,6 +70,7 @@ from walkqp.solver.hotstart import _TOL_T, _closest_edge, _edge_towards, _latera
 __all__ = [
     "DEFAULT_MAX_PAIRS",
     "PairMap",
+    "build_pair_map",
     "cache_size",
     "clear_cache",
     "guess_rows",
@@ -183,7 +184,8 @@ class PairMap:
         out |= self.base
         out.discard(-1)
         out.discard(self.release)
-        return np.array(sorted(out), dtype=np.intp)
+        # numpy's default integer is intp (numpy >= 2), as in the reference's result
+        return np.array(sorted(out)) if out else np.zeros(0, dtype=np.intp)
 
 
 def _row_in(lay: WindowLayout, k: int, polygon: int, edge: int) -> int:
@@ -463,6 +465,7 @@ class _PairCache:
 
 
 _CACHE = _PairCache()
+_MAPS = _CACHE.maps  # the hot path's look-up, without the attribute access
 
 
 def pair_map(prev: WindowQP, new: WindowQP, geo: GeometryTable) -> PairMap:
@@ -487,7 +490,7 @@ def guess_rows(
     ``guess_active_set(prev_qp, working_set, new_qp, geo)``.
     """
     pl, nl, t_new = prev_qp.layout, new_qp.layout, new_qp.t
-    pm = _CACHE.maps.get((id(pl), id(nl), id(geo), t_new))
+    pm = _MAPS.get((id(pl), id(nl), id(geo), t_new))
     if pm is None:
         pm = _CACHE.get(pl, nl, geo, t_new)
     return pm.guess(working_set)
