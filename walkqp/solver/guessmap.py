@@ -217,29 +217,25 @@ def _o1_samples(pl: WindowLayout, nl: WindowLayout, t_new: float) -> tuple[np.nd
     """
     last_prev, last_new = pl.intervals.shape[0] - 1, nl.intervals.shape[0] - 1
     poly = pl.sample_polygon
-    n_poly = int(max(poly.max(), nl.sample_polygon.max())) + 1
-    # per polygon: first / last sample in the previous and the new window
-    prev_first = np.full(n_poly, -2, dtype=np.intp)
-    prev_last = np.full(n_poly, -2, dtype=np.intp)
-    new_first = np.full(n_poly, -1, dtype=np.intp)
-    new_last = np.full(n_poly, -1, dtype=np.intp)
-    in_new = np.zeros(n_poly, dtype=bool)
-    for p, (f, g) in pl.polygon_span.items():
-        prev_first[p], prev_last[p] = f, g
-    for p, (f, g) in nl.polygon_span.items():
-        new_first[p], new_last[p], in_new[p] = f, g, True
-    k = np.arange(last_prev + 1)
-    first_k, last_k, mine = prev_first[poly], prev_last[poly], in_new[poly]
     tk = pl.sample_times
+    # any sample: the new sample closing the interval that holds t_k, if same polygon
     kb = np.searchsorted(nl.sample_times, tk - _TOL_T, side="left")
-    inside = kb <= last_new
-    kb = np.where(inside & (nl.sample_polygon[np.minimum(kb, last_new)] == poly), kb, -1)
-    is_first = mine & (k == first_k)
-    to_last = mine & (k == last_k) & (k != last_prev)
-    tail = np.where(to_last, new_last[poly], kb)
+    same = nl.sample_polygon[np.minimum(kb, last_new)] == poly
+    s_lo = np.where((kb <= last_new) & same, kb, -1)
+    s_hi = s_lo.copy()
+    new_span = nl.polygon_span
+    for p, (first, last) in pl.polygon_span.items():
+        mine = new_span.get(p)
+        if mine is None:
+            continue
+        if last != last_prev:  # the last sample of a polygon stays its last sample
+            s_lo[last] = s_hi[last] = mine[1]
+        s_hi[first] = mine[0]  # the first stays the first (before the rule above)
+        if last > first:
+            s_lo[first] = mine[0]
     left = tk <= t_new + _TOL_T
-    s_lo = np.where(left, -1, np.where(is_first & (last_k > first_k), new_first[poly], tail))
-    s_hi = np.where(left, -1, np.where(is_first, new_first[poly], tail))
+    s_lo[left] = -1
+    s_hi[left] = -1
     return s_lo, s_hi
 
 
