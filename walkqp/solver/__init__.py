@@ -16,12 +16,13 @@ module            what it holds
 ``structured``    the whole method in that structure, compiled (same rules, iterates)
 ``feasible``      the feasible point (III-D, eq. 14), compiled
 ``hotstart``      the sliding active-set guess (III-C) and the feasible point (III-D)
+``guessmap``      the same guess precomputed per pair of window layouts (look-ups)
 ================  ===========================================================
 
 The Python solver knows nothing of walking: it takes (P, q, G, h, A, b) and
 optional precomputed factors.  :mod:`compiled` and :mod:`structured` read a
 window's row structure (sample, normal per row) and the blocks its sampling
-sequence precomputes; :mod:`hotstart` and :mod:`feasible` read the window
+sequence precomputes; :mod:`hotstart`, :mod:`guessmap` and :mod:`feasible` read the window
 layout of :mod:`walkqp.mpc`.
 """
 
