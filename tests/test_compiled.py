@@ -109,12 +109,13 @@ def test_fixes_leading_jerks(rollouts):
 
 @pytest.mark.parametrize("variant", ["floor", "oracle", "guess", "cold"])
 def test_compiled_and_python_variants_agree(rollouts, variant):
-    """The adapter with and without the kernel: same statuses, iterations, working sets, x."""
-    for name in ("nominal", "variable-perturbed", "fast"):
+    """The adapter with the kernels and pair maps, and with neither (the Python reference):
+    same statuses, iterations, working sets, x."""
+    for name in SCENARIOS:
         ro = rollouts(name)
         a = make_adapter(variant, {"compiled": True})
-        b = make_adapter(variant, {"compiled": False})
-        assert a.compiled and not b.compiled
+        b = make_adapter(variant, {"compiled": False, "pair_maps": False})
+        assert a.compiled and a.pair_maps and not b.compiled and not b.pair_maps
         pa = pb = prev_qp = None
         for w in ro.windows:
             oa, ob = a.solve(w.qp, pa, prev_qp), b.solve(w.qp, pb, prev_qp)

@@ -17,7 +17,17 @@
   the multipliers), not a difference of implementation.
 
 Every variant reuses what is precomputed once per sampling sequence
-(``qp.precomputed``: the Cholesky factor L of the Hessian, L^-1 and H^-1).
+(``qp.precomputed``: the Cholesky factor L of the Hessian, L^-1, H^-1, and the
+blocks ``Pzu H1^-1``, ``Pzu H1^-1 Pzu'`` of the structured solve).  On a
+window with its row structure (``qp.structure``) the method runs compiled in
+that structure (:mod:`walkqp.solver.compiled`, :mod:`walkqp.solver.structured`,
+:mod:`walkqp.solver.feasible`; settings ``compiled`` / ``structured`` turn it
+off), with the same statuses, iterations, working sets and iterates as the
+Python method on the dense G.  The guess reads the tables of its pair of
+layouts (:mod:`walkqp.solver.guessmap`, setting ``pair_maps``): built before
+the clock the first time a pair is met (they depend on the predefined plan
+only, as the frames do), looked up inside it, and applied in the same compiled
+call as the first subproblem when no split-interval rule can apply.
 The timed region covers what an on-line controller would run: the guess, the
 first subproblem on it and, only when that is not already optimal, the
 feasible point and the rest of the primal method.  The first step from any
@@ -43,6 +53,7 @@ from walkqp.mpc.qp import WindowQP
 from walkqp.solver import (
     compiled,
     feasible,
+    guessmap,
     solve_active_set,
     solve_equality,
     solve_working_set,
@@ -87,6 +98,8 @@ class HomegrownAdapter:
         #: the compiled first subproblem (:mod:`walkqp.solver.compiled`) on structured windows
         self.compiled = bool(opts.pop("compiled", True)) and self.structured
         self._fixed_ok: dict[int, tuple[np.ndarray, bool]] = {}
+        #: the guess from per-pair tables (:mod:`walkqp.solver.guessmap`), else the rule loop
+        self.pair_maps = bool(opts.pop("pair_maps", True))
 
     def _kernel_ok(self, qp: WindowQP) -> bool:
         """Whether the compiled kernel applies to ``qp``: structured rows, the block data,
@@ -104,13 +117,22 @@ class HomegrownAdapter:
             self._fixed_ok[id(A)] = hit
         return hit[1]
 
+    @staticmethod
+    def _n_fixed(qp: WindowQP) -> int:
+        return qp.layout.n_fixed if qp.A is not None else 0
+
     def _first(self, qp: WindowQP, rows: np.ndarray, check: bool) -> ActiveSetResult | None:
         """The first subproblem on ``rows``, compiled: an optimal result or None (as
         :func:`solve_working_set`); with ``check=False`` the bare equality solve (None if singular)."""
         code, x, lam, z, obj = compiled.first_subproblem(
-            qp.q, qp.h, qp.b, qp.layout.n_fixed if qp.A is not None else 0, qp.structure,
-            qp.precomputed, rows, feas_tol=self._feas_tol, dual_tol=self._dual_tol, check=check,
+            qp.q, qp.h, qp.b, self._n_fixed(qp), qp.structure, qp.precomputed, rows,
+            feas_tol=self._feas_tol, dual_tol=self._dual_tol, check=check,
         )  # fmt: skip
+        return self._optimal(qp, code, x, lam, z, obj, rows)
+
+    @staticmethod
+    def _optimal(qp: WindowQP, code: int, x, lam, z, obj: float, rows: np.ndarray):  # noqa: ANN001
+        """The kernel's answer as an optimal :class:`ActiveSetResult`, or None."""
         if code != compiled.OPTIMAL:
             if code == compiled.OUT_OF_RANGE:
                 raise ValueError(f"working_set index out of range [0, {len(qp.h)})")
@@ -194,22 +216,47 @@ class HomegrownAdapter:
             and previous_qp is not None
             and previous.working_set is not None
         ):
-            prev_ws = previous.working_set
+            prev_ws = np.ascontiguousarray(previous.working_set, dtype=np.intp)
         note = ""
         kernel = self._kernel_ok(qp)
+        if prev_ws is not None and self.pair_maps:
+            # the guess's tables depend on the two layouts only: a controller on a
+            # predefined plan precomputes them (III-C), so a pair met for the first
+            # time is prepared here, before the clock; its look-up is timed below
+            guessmap.pair_map(previous_qp, qp, geo)
         t0 = time.perf_counter_ns()
-        if self.variant == "guess" and prev_ws is not None:
-            rows = guess_active_set(previous_qp, prev_ws, qp, geo)
+        res = None
+        if prev_ws is not None:
+            pm = guessmap.pair_map(previous_qp, qp, geo) if self.pair_maps else None
+            if pm is not None and kernel and pm.kernel is not None:
+                # the guess and its first subproblem in one compiled call
+                code, x, lam, z, obj, rows = compiled.guess_first(
+                    prev_ws, pm.kernel, qp.q, qp.h, qp.b, self._n_fixed(qp), qp.structure,
+                    qp.precomputed, feas_tol=self._feas_tol, dual_tol=self._dual_tol,
+                )  # fmt: skip
+                if code == compiled.OUT_OF_RANGE:
+                    rows = guess_active_set(previous_qp, prev_ws, qp, geo)  # raises, as it says
+                res = self._optimal(qp, code, x, lam, z, obj, rows)
+                first_done = True
+            else:
+                rows = (
+                    pm.guess(prev_ws)
+                    if pm is not None
+                    else guess_active_set(previous_qp, prev_ws, qp, geo)
+                )
+                first_done = False
         elif self.variant == "oracle":
-            rows = oracle
+            rows, first_done = oracle, False
         else:
-            rows = np.zeros(0, dtype=int)
+            rows, first_done = np.zeros(0, dtype=np.intp), False
         kept = rows
         # the first subproblem on the guess: when it is optimal the feasible point
         # (III-D) would change nothing (see :func:`solve_working_set`) and is not built
-        if kernel:
+        G = None
+        if first_done:
+            pass
+        elif kernel:
             res = self._first(qp, rows, check=True)
-            G = None
         else:
             G = self._constraints(qp)
             res = solve_working_set(

@@ -339,6 +339,8 @@ def _guess_first(
     m = ks.shape[0]
     n_last = 0
     for i in range(prev_ws.shape[0]):
+        if prev_ws[i] < 0 or prev_ws[i] >= lo.shape[0]:
+            return OUT_OF_RANGE, 0.0, 0
         n_last += last[prev_ws[i]]
     table = lo if n_last < 2 else hi
     mark = np.zeros(m, np.bool_)

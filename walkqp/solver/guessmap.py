@@ -156,6 +156,10 @@ class PairMap:
     release : ``rel`` when it is not in A, else -1.
     split_lo, split_hi : the split-interval data for ``n_K <= 1`` and
         ``n_K >= 2``, or None when the rule cannot apply to any W.
+    kernel : (lo, hi, last, base, release) as int64 arrays (base sorted) and an
+        int, what the compiled guess (:func:`walkqp.solver.compiled.guess_first`)
+        reads; None when a split-interval rule can apply (the guess is then
+        :meth:`guess`'s).
     """
 
     prev: WindowLayout
@@ -169,6 +173,7 @@ class PairMap:
     release: int
     split_lo: SplitMap | None
     split_hi: SplitMap | None
+    kernel: tuple | None = None
 
     def guess(self, working_set: np.ndarray | Iterable[int]) -> np.ndarray:
         """G(W): sorted unique row indices of the new window (intp)."""
@@ -427,6 +432,8 @@ def build_pair_map(pl: WindowLayout, nl: WindowLayout, geo: GeometryTable, t_new
     if release in after:
         release = -1
     base = (set(before_rows) | after) - {release, -1}
+    split_lo = None if grid else _split_map(pl, nl, s_lo, True)
+    split_hi = None if grid else _split_map(pl, nl, s_hi, False)
     return PairMap(
         prev=pl,
         new=nl,
@@ -437,8 +444,17 @@ def build_pair_map(pl: WindowLayout, nl: WindowLayout, geo: GeometryTable, t_new
         last=on_last.astype(np.uint8).tobytes(),
         base=frozenset(base),
         release=release,
-        split_lo=None if grid else _split_map(pl, nl, s_lo, True),
-        split_hi=None if grid else _split_map(pl, nl, s_hi, False),
+        split_lo=split_lo,
+        split_hi=split_hi,
+        kernel=None
+        if split_lo is not None or split_hi is not None
+        else (
+            np.ascontiguousarray(lo, dtype=np.int64),
+            np.ascontiguousarray(hi, dtype=np.int64),
+            on_last.astype(np.int64),
+            np.array(sorted(base), dtype=np.int64),
+            int(release),
+        ),
     )
 
 
