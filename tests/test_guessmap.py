@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from walkqp.mpc.closedloop import initial_state, make_builder
 from walkqp.mpc.scenario import builtin_scenarios, load_scenario
-from walkqp.solver import guessmap
+from walkqp.solver import compiled, guessmap
 from walkqp.solver.guessmap import guess_rows, pair_map, prepare_builder, prepare_pairs
 from walkqp.solver.hotstart import guess_active_set
 
@@ -75,6 +75,12 @@ def test_guess_rows_equals_guess_active_set_on_every_window(rollouts, name):
             got = guess_rows(prev_qp, ws, qp, geo)
             assert got.dtype == np.intp and ref.dtype == np.intp
             assert got.tolist() == ref.tolist(), (name, qp.index, ws.tolist())
+            # the compiled guess (walkqp.solver.compiled.guess_first) reads the same tables
+            rows = compiled.guess_first(
+                np.ascontiguousarray(ws, dtype=np.intp), pm.kernel, qp.q, qp.h, qp.b,
+                qp.layout.n_fixed if qp.A is not None else 0, qp.structure, qp.precomputed,
+            )[5]  # fmt: skip
+            assert rows.tolist() == ref.tolist(), ("compiled", name, qp.index, ws.tolist())
             seen["cases"] += 1
             n_last = int(
                 np.count_nonzero(prev_qp.layout.row_sample[ws] == prev_qp.layout.n_samples - 1)

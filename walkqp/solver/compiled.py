@@ -299,18 +299,30 @@ def _first_subproblem(
 @njit(
     signatures(
         types.Tuple((types.int64, types.float64, types.int64)),
-        I1, I1, I1, I1, I1, types.int64, I1W, *_FIRST_ARGS[:9], types.int64, types.float64,
-        types.float64, F1W, F1W, F1W,
+        I1, I1, I1, I1, I1, types.int64, I1, I1, I1, I1, I1, I1, I1, I1, I1, I1, I1, I1, I1W,
+        *_FIRST_ARGS[:9], types.int64, types.float64, types.float64, F1W, F1W, F1W,
     ),
     cache=True, nogil=True, fastmath=True,
 )  # fmt: skip
-def _guess_first(
+def _guess_first(  # fmt: skip
     prev_ws,
     lo,
     hi,
     last,
     base,
     release,
+    c_lo,
+    s_lo,
+    k_lo,
+    key_lo,
+    e_lo,
+    off_lo,
+    c_hi,
+    s_hi,
+    k_hi,
+    key_hi,
+    e_hi,
+    off_hi,
     rows,
     q,
     h,
@@ -334,7 +346,13 @@ def _guess_first(
     working set on its last sample, each row r goes to ``lo[r]`` (n_K <= 1) or
     ``hi[r]`` (n_K >= 2) when >= 0, the state-free rows ``base`` are added and
     ``release`` (if >= 0) removed (:class:`walkqp.solver.guessmap.PairMap`).
-    Returns (code, objective, number of guessed rows).
+    The split-interval rule (:class:`walkqp.solver.guessmap.SplitMap`: per
+    previous row its candidacy, new sample, sample, polygon-edge key and edge,
+    and the new window's row offsets; empty arrays when it cannot apply) adds,
+    for a row of W and the last earlier row of W with the same key on an
+    adjacent sample whose new samples are more than one apart, that edge's rows
+    on the new samples in between.  Returns (code, objective, number of
+    guessed rows).
     """
     m = ks.shape[0]
     n_last = 0
@@ -344,10 +362,34 @@ def _guess_first(
         n_last += last[prev_ws[i]]
     table = lo if n_last < 2 else hi
     mark = np.zeros(m, np.bool_)
-    for i in range(prev_ws.shape[0]):
+    nw = prev_ws.shape[0]
+    for i in range(nw):
         s = table[prev_ws[i]]
         if s >= 0:
             mark[s] = True
+    cand, smp, ksp, key, edg, off = (
+        (c_lo, s_lo, k_lo, key_lo, e_lo, off_lo)
+        if n_last < 2
+        else (c_hi, s_hi, k_hi, key_hi, e_hi, off_hi)
+    )
+    if cand.shape[0]:
+        n_c = 0
+        for i in range(nw):
+            n_c += cand[prev_ws[i]]
+        if n_c >= 2:
+            for i in range(nw):
+                r = prev_ws[i]
+                kn = smp[r]
+                if kn < 0:
+                    continue
+                # the last earlier row of W with this key and an image (the reference's runs)
+                for j in range(i - 1, -1, -1):
+                    rj = prev_ws[j]
+                    if smp[rj] >= 0 and key[rj] == key[r]:
+                        if abs(ksp[rj] - ksp[r]) == 1 and abs(smp[rj] - kn) > 1:
+                            for t in range(min(smp[rj], kn) + 1, max(smp[rj], kn)):
+                                mark[off[t] + edg[r]] = True
+                        break
     for i in range(base.shape[0]):
         mark[base[i]] = True
     if release >= 0:
@@ -451,14 +493,14 @@ def guess_first(
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """The guess of III-C from its precomputed tables, then :func:`first_subproblem` on it.
 
-    ``tables`` = (lo, hi, last, base, release) of a
-    :class:`walkqp.solver.guessmap.PairMap` without a split-interval rule
-    (:meth:`~walkqp.solver.guessmap.PairMap.kernel_tables`); the guess is the
+    ``tables`` = (lo, hi, last, base, release, split_lo, split_hi), a
+    :class:`walkqp.solver.guessmap.PairMap`'s ``kernel`` (each split a tuple of
+    six int64 arrays, empty when that rule cannot apply); the guess is the
     map's :meth:`~walkqp.solver.guessmap.PairMap.guess` of ``prev_ws``.
 
     Returns (code, x, lam, z, objective, guessed rows).
     """
-    lo, hi, last, base, release = tables
+    lo, hi, last, base, release, split_lo, split_hi = tables
     N = data.Hinv_block.shape[0]
     m = structure.row_sample.shape[0]
     rows = np.empty(m, dtype=np.intp)
@@ -466,8 +508,9 @@ def guess_first(
     lam = np.empty(2 * n_fixed + m)
     z = np.empty(m)
     code, obj, kw = _guess_first(
-        prev_ws, lo, hi, last, base, release, rows, q, h, _EMPTY if b is None else b,
-        data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu, structure.Pzu, structure.row_sample,
-        structure.normals, n_fixed, feas_tol, dual_tol, x, lam, z,
+        prev_ws, lo, hi, last, base, release, *split_lo, *split_hi, rows, q, h,
+        _EMPTY if b is None else b, data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu,
+        structure.Pzu, structure.row_sample, structure.normals, n_fixed, feas_tol, dual_tol,
+        x, lam, z,
     )  # fmt: skip
     return code, x, lam[: 2 * n_fixed + kw], z, obj, rows[:kw]

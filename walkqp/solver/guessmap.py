@@ -156,10 +156,9 @@ class PairMap:
     release : ``rel`` when it is not in A, else -1.
     split_lo, split_hi : the split-interval data for ``n_K <= 1`` and
         ``n_K >= 2``, or None when the rule cannot apply to any W.
-    kernel : (lo, hi, last, base, release) as int64 arrays (base sorted) and an
-        int, what the compiled guess (:func:`walkqp.solver.compiled.guess_first`)
-        reads; None when a split-interval rule can apply (the guess is then
-        :meth:`guess`'s).
+    kernel : (lo, hi, last, base, release, split_lo, split_hi): int64 arrays (base
+        sorted), an int and two tuples of six int64 arrays (empty: no split rule),
+        what the compiled guess (:func:`walkqp.solver.compiled.guess_first`) reads.
     """
 
     prev: WindowLayout
@@ -446,15 +445,30 @@ def build_pair_map(pl: WindowLayout, nl: WindowLayout, geo: GeometryTable, t_new
         release=release,
         split_lo=split_lo,
         split_hi=split_hi,
-        kernel=None
-        if split_lo is not None or split_hi is not None
-        else (
+        kernel=(
             np.ascontiguousarray(lo, dtype=np.int64),
             np.ascontiguousarray(hi, dtype=np.int64),
             on_last.astype(np.int64),
             np.array(sorted(base), dtype=np.int64),
             int(release),
+            _split_arrays(split_lo),
+            _split_arrays(split_hi),
         ),
+    )
+
+
+_NO_SPLIT = tuple(np.zeros(0, dtype=np.int64) for _ in range(6))
+
+
+def _split_arrays(sm: SplitMap | None) -> tuple[np.ndarray, ...]:
+    """A :class:`SplitMap` as the compiled guess reads it: six int64 arrays (empty: no rule)."""
+    if sm is None:
+        return _NO_SPLIT
+    return tuple(
+        np.frombuffer(a, dtype=np.uint8).astype(np.int64)
+        if isinstance(a, bytes)
+        else np.asarray(a, dtype=np.int64)
+        for a in (sm.candidate, sm.sample, sm.prev_sample, sm.key, sm.edge, sm.offsets)
     )
 
 
