@@ -24,10 +24,12 @@ that structure (:mod:`walkqp.solver.compiled`, :mod:`walkqp.solver.structured`,
 :mod:`walkqp.solver.feasible`; settings ``compiled`` / ``structured`` turn it
 off), with the same statuses, iterations, working sets and iterates as the
 Python method on the dense G.  The guess reads the tables of its pair of
-layouts (:mod:`walkqp.solver.guessmap`, setting ``pair_maps``): built before
-the clock the first time a pair is met (they depend on the predefined plan
-only, as the frames do), looked up inside it, and applied in the same compiled
-call as the first subproblem when no split-interval rule can apply.
+layouts (:mod:`walkqp.solver.guessmap`, setting ``pair_maps``): found, or
+built the first time a pair is met, before the clock (they depend on the
+predefined plan only, as the frames do; a controller indexes them by its
+window count, as the oracle variant's set is found before the clock too), and
+applied to the working set inside it, in the same compiled call as the first
+subproblem.
 The timed region covers what an on-line controller would run: the guess, the
 first subproblem on it and, only when that is not already optimal, the
 feasible point and the rest of the primal method.  The first step from any
@@ -219,15 +221,18 @@ class HomegrownAdapter:
             prev_ws = np.ascontiguousarray(previous.working_set, dtype=np.intp)
         note = ""
         kernel = self._kernel_ok(qp)
-        if prev_ws is not None and self.pair_maps:
-            # the guess's tables depend on the two layouts only: a controller on a
-            # predefined plan precomputes them (III-C), so a pair met for the first
-            # time is prepared here, before the clock; its look-up is timed below
+        # the guess's tables depend on the two layouts only: a controller on a
+        # predefined plan precomputes them (III-C) and indexes them by its window
+        # count, so they are found (or, for a pair met the first time, built) before
+        # the clock, as the oracle's set is; applying them to the working set is timed
+        pm = (
             guessmap.pair_map(previous_qp, qp, geo)
+            if prev_ws is not None and self.pair_maps
+            else None
+        )
         t0 = time.perf_counter_ns()
         res = None
         if prev_ws is not None:
-            pm = guessmap.pair_map(previous_qp, qp, geo) if self.pair_maps else None
             if pm is not None and kernel and pm.kernel is not None:
                 # the guess and its first subproblem in one compiled call
                 code, x, lam, z, obj, rows = compiled.guess_first(

@@ -44,6 +44,7 @@ from numba import njit, types
 F1 = types.Array(types.float64, 1, "C")
 F2 = types.Array(types.float64, 2, "C")
 I1 = types.Array(types.int64, 1, "C")
+I2 = types.Array(types.int64, 2, "C")
 F1W, I1W = F1, I1  # outputs (always writable)
 #: placeholders for the layout arrays in :func:`signatures`
 LAYOUT_I1, LAYOUT_F2 = "layout_i1", "layout_f2"
@@ -299,30 +300,19 @@ def _first_subproblem(
 @njit(
     signatures(
         types.Tuple((types.int64, types.float64, types.int64)),
-        I1, I1, I1, I1, I1, types.int64, I1, I1, I1, I1, I1, I1, I1, I1, I1, I1, I1, I1, I1W,
-        *_FIRST_ARGS[:9], types.int64, types.float64, types.float64, F1W, F1W, F1W,
+        I1, I2, I1, types.int64, I2, I2, I1, I1W, *_FIRST_ARGS[:9], types.int64,
+        types.float64, types.float64, F1W, F1W, F1W,
     ),
     cache=True, nogil=True, fastmath=True,
 )  # fmt: skip
-def _guess_first(  # fmt: skip
+def _guess_first(
     prev_ws,
-    lo,
-    hi,
-    last,
+    tab,
     base,
     release,
-    c_lo,
-    s_lo,
-    k_lo,
-    key_lo,
-    e_lo,
-    off_lo,
-    c_hi,
-    s_hi,
-    k_hi,
-    key_hi,
-    e_hi,
-    off_hi,
+    split_lo,
+    split_hi,
+    off,
     rows,
     q,
     h,
@@ -343,12 +333,13 @@ def _guess_first(  # fmt: skip
     """The guess from precomputed slide tables, then the first subproblem on it, in one call.
 
     ``rows`` (m,) receives the guess, sorted: with n_K the rows of the previous
-    working set on its last sample, each row r goes to ``lo[r]`` (n_K <= 1) or
-    ``hi[r]`` (n_K >= 2) when >= 0, the state-free rows ``base`` are added and
+    working set on its last sample (``tab = [lo; hi; last]``), each row r goes to
+    ``lo[r]`` (n_K <= 1) or ``hi[r]`` (n_K >= 2) when >= 0, the state-free rows ``base`` are added and
     ``release`` (if >= 0) removed (:class:`walkqp.solver.guessmap.PairMap`).
-    The split-interval rule (:class:`walkqp.solver.guessmap.SplitMap`: per
-    previous row its candidacy, new sample, sample, polygon-edge key and edge,
-    and the new window's row offsets; empty arrays when it cannot apply) adds,
+    The split-interval rule (:class:`walkqp.solver.guessmap.SplitMap` as rows:
+    per previous row its candidacy, new sample, sample, polygon-edge key and
+    edge; no columns when it cannot apply; ``off`` the new window's row
+    offsets) adds,
     for a row of W and the last earlier row of W with the same key on an
     adjacent sample whose new samples are more than one apart, that edge's rows
     on the new samples in between.  Returns (code, objective, number of
@@ -357,22 +348,19 @@ def _guess_first(  # fmt: skip
     m = ks.shape[0]
     n_last = 0
     for i in range(prev_ws.shape[0]):
-        if prev_ws[i] < 0 or prev_ws[i] >= lo.shape[0]:
+        if prev_ws[i] < 0 or prev_ws[i] >= tab.shape[1]:
             return OUT_OF_RANGE, 0.0, 0
-        n_last += last[prev_ws[i]]
-    table = lo if n_last < 2 else hi
+        n_last += tab[2, prev_ws[i]]
+    table = tab[0] if n_last < 2 else tab[1]
     mark = np.zeros(m, np.bool_)
     nw = prev_ws.shape[0]
     for i in range(nw):
         s = table[prev_ws[i]]
         if s >= 0:
             mark[s] = True
-    cand, smp, ksp, key, edg, off = (
-        (c_lo, s_lo, k_lo, key_lo, e_lo, off_lo)
-        if n_last < 2
-        else (c_hi, s_hi, k_hi, key_hi, e_hi, off_hi)
-    )
-    if cand.shape[0]:
+    sp = split_lo if n_last < 2 else split_hi
+    if sp.shape[1]:
+        cand, smp, ksp, key, edg = sp[0], sp[1], sp[2], sp[3], sp[4]
         n_c = 0
         for i in range(nw):
             n_c += cand[prev_ws[i]]
@@ -493,14 +481,15 @@ def guess_first(
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """The guess of III-C from its precomputed tables, then :func:`first_subproblem` on it.
 
-    ``tables`` = (lo, hi, last, base, release, split_lo, split_hi), a
-    :class:`walkqp.solver.guessmap.PairMap`'s ``kernel`` (each split a tuple of
-    six int64 arrays, empty when that rule cannot apply); the guess is the
+    ``tables`` = a :class:`walkqp.solver.guessmap.PairMap`'s ``kernel``
+    (``[lo; hi; last]``, base, release, the two split maps, the new row
+    offsets); the guess is the
     map's :meth:`~walkqp.solver.guessmap.PairMap.guess` of ``prev_ws``.
 
-    Returns (code, x, lam, z, objective, guessed rows).
+    Returns (code, x, lam, z, objective, guessed rows); lam = [y; z_W] in its
+    first ``2 n_fixed + len(rows)`` entries.
     """
-    lo, hi, last, base, release, split_lo, split_hi = tables
+    tab, base, release, split_lo, split_hi, off = tables
     N = data.Hinv_block.shape[0]
     m = structure.row_sample.shape[0]
     rows = np.empty(m, dtype=np.intp)
@@ -508,9 +497,9 @@ def guess_first(
     lam = np.empty(2 * n_fixed + m)
     z = np.empty(m)
     code, obj, kw = _guess_first(
-        prev_ws, lo, hi, last, base, release, *split_lo, *split_hi, rows, q, h,
+        prev_ws, tab, base, release, split_lo, split_hi, off, rows, q, h,
         _EMPTY if b is None else b, data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu,
         structure.Pzu, structure.row_sample, structure.normals, n_fixed, feas_tol, dual_tol,
         x, lam, z,
     )  # fmt: skip
-    return code, x, lam[: 2 * n_fixed + kw], z, obj, rows[:kw]
+    return code, x, lam, z, obj, rows[:kw]

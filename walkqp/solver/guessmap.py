@@ -156,9 +156,10 @@ class PairMap:
     release : ``rel`` when it is not in A, else -1.
     split_lo, split_hi : the split-interval data for ``n_K <= 1`` and
         ``n_K >= 2``, or None when the rule cannot apply to any W.
-    kernel : (lo, hi, last, base, release, split_lo, split_hi): int64 arrays (base
-        sorted), an int and two tuples of six int64 arrays (empty: no split rule),
-        what the compiled guess (:func:`walkqp.solver.compiled.guess_first`) reads.
+    kernel : what the compiled guess (:func:`walkqp.solver.compiled.guess_first`)
+        reads: ``[lo; hi; last]`` (3, m) int64, ``base`` sorted, ``release``, the
+        two split maps as (5, m) int64 (0 columns: no split rule) and the new
+        layout's row offsets.
     """
 
     prev: WindowLayout
@@ -446,30 +447,27 @@ def build_pair_map(pl: WindowLayout, nl: WindowLayout, geo: GeometryTable, t_new
         split_lo=split_lo,
         split_hi=split_hi,
         kernel=(
-            np.ascontiguousarray(lo, dtype=np.int64),
-            np.ascontiguousarray(hi, dtype=np.int64),
-            on_last.astype(np.int64),
+            np.ascontiguousarray(np.stack([lo, hi, on_last]), dtype=np.int64),
             np.array(sorted(base), dtype=np.int64),
             int(release),
             _split_arrays(split_lo),
             _split_arrays(split_hi),
+            np.array(nl.row_offsets, dtype=np.int64),  # a writable copy (the layout is frozen)
         ),
     )
 
 
-_NO_SPLIT = tuple(np.zeros(0, dtype=np.int64) for _ in range(6))
+_NO_SPLIT = np.zeros((5, 0), dtype=np.int64)
 
 
-def _split_arrays(sm: SplitMap | None) -> tuple[np.ndarray, ...]:
-    """A :class:`SplitMap` as the compiled guess reads it: six int64 arrays (empty: no rule)."""
+def _split_arrays(sm: SplitMap | None) -> np.ndarray:
+    """A :class:`SplitMap` as the compiled guess reads it: (5, m) int64 rows candidate,
+    sample, prev_sample, key, edge (0 columns: no rule; the offsets are the new layout's)."""
     if sm is None:
         return _NO_SPLIT
-    return tuple(
-        np.frombuffer(a, dtype=np.uint8).astype(np.int64)
-        if isinstance(a, bytes)
-        else np.asarray(a, dtype=np.int64)
-        for a in (sm.candidate, sm.sample, sm.prev_sample, sm.key, sm.edge, sm.offsets)
-    )
+    cols = [np.frombuffer(sm.candidate, dtype=np.uint8)]
+    cols += [np.asarray(a) for a in (sm.sample, sm.prev_sample, sm.key, sm.edge)]
+    return np.ascontiguousarray(np.stack(cols), dtype=np.int64)
 
 
 class _PairCache:
