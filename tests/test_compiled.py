@@ -159,3 +159,33 @@ def test_compiled_feasible_point_is_eq_14(rollouts, name):
             assert np.array_equal(kept, kept_ref), where
             assert np.allclose(x, x_ref, rtol=1e-12, atol=1e-12), where
     assert feasible.feasible_point(qp, np.array([5, 3]), qp.geometry) is None  # not sorted
+
+
+def test_chunked_time_limited_run_equals_one_call(rollouts):
+    """With a time limit the compiled method runs in chunks of iterations, resumed
+    between clock reads: the same iterates as one uninterrupted call."""
+    ro = rollouts("perturbed")
+    a = make_adapter("cold", {"time_limit": 60.0})
+    b = make_adapter("cold")
+    assert a.time_limit == 60.0 and b.time_limit is None
+    long = 0
+    for w in ro.windows[::10]:
+        oa, ob = a.solve(w.qp, None, None), b.solve(w.qp, None, None)
+        assert (oa.status, oa.iterations, oa.active_set_changes) == (
+            ob.status,
+            ob.iterations,
+            ob.active_set_changes,
+        )
+        assert np.array_equal(oa.working_set, ob.working_set)
+        assert np.allclose(oa.x, ob.x, rtol=0, atol=1e-12)
+        long += oa.iterations > 8  # more than one chunk (structured._CHUNK)
+    assert long > 0
+    # an iteration budget stops the compiled method where the Python one stops
+    c = make_adapter("cold", {"max_iter": 5, "time_limit": 60.0})
+    d = make_adapter("cold", {"max_iter": 5, "compiled": False})
+    w = ro.windows[40]
+    oc, od = c.solve(w.qp, None, None), d.solve(w.qp, None, None)
+    assert oc.status == od.status == "iteration_limit" and oc.iterations == od.iterations == 5
+    assert np.array_equal(np.sort(oc.working_set), np.sort(od.working_set))
+    assert np.allclose(oc.x, od.x, rtol=0, atol=1e-10)
+    assert np.allclose(oc.z, od.z, rtol=1e-8, atol=1e-9)  # least-squares multipliers at x

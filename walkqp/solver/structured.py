@@ -493,6 +493,64 @@ def _finish(q, h, b, B, R, Q, H1, ks, nrm, n_fixed, x, r, W, kw, optimal, lam, z
     return obj
 
 
+@njit(
+    signatures(
+        types.Tuple((types.int64, types.float64)),
+        F1, F1, F1, F2, F2, F2, F2, F2, LAYOUT_I1, LAYOUT_F2, types.int64, F1W, I1,
+        types.float64, types.float64, types.float64, types.float64, types.int64, types.boolean,
+        F1W, I1W, I1W, F1W, F1W,
+    ),
+    cache=True, nogil=True, fastmath=True,
+)  # fmt: skip
+def _solve_all(
+    q,
+    h,
+    b,
+    B,
+    R,
+    Q,
+    M,
+    H1,
+    ks,
+    nrm,
+    n_fixed,
+    x,
+    guess,
+    feas_tol,
+    dual_tol,
+    dep_tol,
+    step_tol,
+    max_iter,
+    final,
+    r,
+    W,
+    state,
+    lam,
+    z,
+):  # noqa: ANN001, ANN202
+    """:func:`_start`, :func:`_iterate` and :func:`_finish` in one call.
+
+    Returns (code, objective); the objective and ``z`` are set unless the code
+    is INFEASIBLE_START, OUT_OF_RANGE or DEGENERATE (the caller takes over), or
+    ITERATIONS with ``final`` False (the caller goes on with :func:`_iterate`:
+    ``max_iter`` was one chunk of a time-limited run).
+    """
+    code, kw = _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_tol, r, W)
+    if code != OPTIMAL:
+        return code, 0.0
+    state[0] = kw
+    code = _iterate(
+        q, h, b, B, R, Q, M, ks, nrm, n_fixed, x, r, W, state, lam, max_iter,
+        feas_tol, dual_tol, dep_tol, step_tol,
+    )  # fmt: skip
+    if code == DEGENERATE or (code == ITERATIONS and not final):
+        return code, 0.0
+    obj = _finish(
+        q, h, b, B, R, Q, H1, ks, nrm, n_fixed, x, r, W, state[0], code == OPTIMAL, lam, z
+    )
+    return code, obj
+
+
 def solve_structured(
     q: np.ndarray,
     h: np.ndarray,
@@ -548,7 +606,25 @@ def solve_structured(
     r = np.empty(m)
     lam = np.empty(me + cap + 1)
     y = None if not me else np.zeros(me)
-    code, kw = _start(B, R, Q, M, ks, nrm, h, bb, n_fixed, x, guess, feas_tol, dep_tol, r, W)
+    state = np.zeros(6, dtype=np.int64)  # kw, it, added, removed, dropped_here, skip_active
+    z = np.empty(m)
+    # one compiled call: start, iterations, multipliers (a time-limited run: its
+    # first chunk of iterations, the clock read between chunks below)
+    limit = max_iter if time_limit is None else min(max_iter, _CHUNK)
+    final = limit >= max_iter
+    code, obj = _solve_all(
+        q, h, bb, B, R, Q, M, H1, ks, nrm, n_fixed, x, guess, feas_tol, dual_tol, dep_tol,
+        step_tol, limit, final, r, W, state, lam, z,
+    )  # fmt: skip
+    if code in (OPTIMAL, SINGULAR) or (code == ITERATIONS and final):
+        kw, it, added, removed = state.tolist()[:4]
+        status = {OPTIMAL: "optimal", SINGULAR: "singular"}.get(code, "iteration_limit")
+        if y is not None:
+            y[:] = lam[:me]
+        if not math.isfinite(obj):
+            status = "singular"  # never report a non-finite point
+        return ActiveSetResult(x, y, z, obj, status, W[:kw].copy(), it, added, removed)
+    kw = int(state[0])
     if code == OUT_OF_RANGE:
         raise ValueError(f"working_set index out of range [0, {m})")
     if code == INFEASIBLE_START:
@@ -556,17 +632,14 @@ def solve_structured(
         with np.errstate(all="ignore"):
             obj = float(0.5 * x[:N] @ H1 @ x[:N] + 0.5 * x[N:] @ H1 @ x[N:] + q @ x)
         return ActiveSetResult(x, y, z, obj, "infeasible_start", W[:0].copy(), 0, 0, 0)
-    state = np.array([kw, 0, 0, 0, 0, 0], dtype=np.int64)
-    while True:
-        limit = max_iter if time_limit is None else min(max_iter, int(state[1]) + _CHUNK)
+    while code == ITERATIONS and state[1] < max_iter:
+        if time_limit is not None and time.perf_counter() - t_start > time_limit:
+            break
+        limit = min(max_iter, int(state[1]) + _CHUNK)
         code = _iterate(
             q, h, bb, B, R, Q, M, ks, nrm, n_fixed, x, r, W, state, lam, limit,
             feas_tol, dual_tol, dep_tol, step_tol,
         )  # fmt: skip
-        if code != ITERATIONS or state[1] >= max_iter:
-            break
-        if time.perf_counter() - t_start > time_limit:
-            break
     kw, it, added, removed = (int(v) for v in state[:4])
     if code == DEGENERATE:
         if G is None:
@@ -585,7 +658,6 @@ def solve_structured(
         status = "iteration_limit" if state[1] >= max_iter else "time_limit"
     else:
         status = "optimal" if code == OPTIMAL else "singular"
-    z = np.empty(m)
     obj = _finish(q, h, bb, B, R, Q, H1, ks, nrm, n_fixed, x, r, W, kw, code == OPTIMAL, lam, z)
     if y is not None:
         y[:] = lam[:me]
