@@ -136,3 +136,29 @@ class _Nothing(_Fake):
 
 def nothing(variant, settings):
     return _Nothing(variant, settings, "nothing")
+
+
+class _ProcessRecorder(_Fake):
+    """Solves nothing; appends ``<name> <round-free pid> <affinity> <window>`` at every solve.
+
+    The pid and the CPU affinity are the worker process's, so a test can see
+    which process (and on which cores) solved each window.
+    """
+
+    def __init__(self, variant, settings):
+        super().__init__(variant, settings, "record")
+        self.log, self.name = settings["log"], settings["name"]
+
+    def solve(self, qp, previous, previous_qp):
+        import os
+
+        cores = ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
+        with open(self.log, "a") as fh:
+            fh.write(f"{self.name} {os.getpid()} {os.getppid()} {cores} {qp.index}\n")
+        out = super().solve(qp, previous, previous_qp)
+        out.x = np.zeros(qp.n_vars)
+        return out
+
+
+def process_recording(variant, settings):
+    return _ProcessRecorder(variant, settings)

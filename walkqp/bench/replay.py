@@ -33,7 +33,7 @@ from walkqp.bench.journal import Journal
 from walkqp.bench.plan import Combination, RunConfig
 from walkqp.bench.progress import _progress
 from walkqp.bench.rows import make_row
-from walkqp.bench.solving import open_adapter
+from walkqp.bench.solving import fresh_fork_server, open_adapter
 from walkqp.mpc.closedloop import Rollout
 from walkqp.mpc.qp import WindowQP
 from walkqp.mpc.scenario import Scenario
@@ -61,23 +61,34 @@ def replay(
     variants are taken side by side: on a shared machine whose speed drifts
     over seconds, guess / oracle / floor or hot / cold are paired per window.
 
-    Two phases:
+    The groups run in the order of :func:`schedule`:
 
-    1. the *timed* backends (``cfg.timed``, the ones whose times reports
-       compare as ratios), under the run's leading settings profile
-       (``high_accuracy``), run ``cfg.rounds`` rounds, one group at a time,
-       every member in a worker process pinned to a core of its own
-       (``os.sched_setaffinity``) while this process keeps to another, and
-       in a new backend order each round (a permutation seeded by the round
-       number).  Nothing else runs meanwhile: with ``--jobs 2`` two workers
-       and this process shared two cores, and the same comparison moved 2x
-       between a one-job and a two-job run.
-    2. the other backends, once (round 0), one group after another or
-       ``cfg.jobs`` at a time.
+    * the *timed* backends (``cfg.timed``, the ones whose times reports
+      compare as ratios), under the run's leading settings profile
+      (``high_accuracy``; their other profiles are untimed groups), run
+      ``cfg.rounds`` rounds, one group at a time, every member in a worker
+      process pinned to a core of its own (``os.sched_setaffinity``) while
+      this process keeps to another, in a new backend order each round (a
+      permutation seeded by the round number).  Nothing else runs
+      meanwhile: with ``--jobs 2`` two workers and this process shared two
+      cores, and the same comparison moved 2x between a one-job and a
+      two-job run.
+    * Every round gets *fresh* worker processes, forked from a fresh fork
+      server (:func:`walkqp.bench.solving.fresh_fork_server`), and closes
+      them when it ends: process-level state (memory layout, allocator,
+      cache alignment) is drawn anew per round, so the spread over rounds
+      covers what differs between two runs, not only what differs between
+      three passes of the same processes.
+    * The *untimed* groups run once (round 0), ``cfg.jobs`` at a time, each
+      worker free to use every core the run was given, in ``rounds - 1``
+      batches *between* the rounds: the rounds are spread over the
+      scenario's run, so the machine's slow drift shows up in the spread
+      over rounds instead of biasing all of them alike.
 
     Each row carries the window's build time (:mod:`walkqp.bench.buildtime`),
-    timed in this process before the solves of its round, so ``step_s`` =
-    build + solve.  Rows are journaled as they come.
+    timed in this process before the solves of its round (once for the
+    untimed groups), so ``step_s`` = build + solve.  Rows are journaled as
+    they come.
     """
     records = [w for w in ro.windows if w.x is not None]
     if cfg.windows is not None:
@@ -112,26 +123,18 @@ def replay(
 
     before = _window_before(ro, records[0].qp.index) if records else None
     indices = [w.qp.index for w in records]
-
-    # the timed workers stay up across rounds (reset at the start of each): a worker's
-    # start-up costs about a second, which three rounds of a dozen combinations would repeat
-    kept: dict[tuple[str, str, str], Any] = {}
+    getter = getattr(os, "sched_getaffinity", None)
+    every_core = set(getter(0)) if getter else None
 
     def run(
         group: list[Combination],
         round_: int,
         build: dict[str, dict[int, float]],
         cpus: Any,
-        keep: bool = False,
     ) -> None:
         chains: list[_Chain] = []
         try:
             for combo in group:
-                runner = None
-                if keep:
-                    runner = kept.get(combo.key)
-                    if runner is None:
-                        runner = kept[combo.key] = open_adapter(combo, cfg, cpus)
                 chains.append(
                     _Chain(
                         ro,
@@ -144,7 +147,7 @@ def replay(
                         round_,
                         build,
                         cpus,
-                        runner,
+                        open_adapter(combo, cfg, cpus, None if cpus else every_core),
                     )  # fmt: skip
                 )
             for ch in chains:
@@ -154,32 +157,59 @@ def replay(
                     ch.step(w)
         finally:
             for ch in chains:
-                if not keep:
-                    ch.close()
+                ch.close()
 
+    untimed_build: dict[str, dict[int, float]] | None = None
     try:
-        if timed:
-            with _pinned_parent() as worker_cpus:
-                for r in range(rounds):
+        for kind, r, names in schedule(timed, untimed, rounds):
+            if kind == "timed":
+                fresh_fork_server()  # this round's workers: a new process image
+                with _pinned_parent() as worker_cpus:
                     build = time_builds(ro, indices, cfg.repeat)
-                    for b in round_order(timed, r):
-                        run(groups[b], r, build, worker_cpus, keep=True)
-        if untimed:
-            build = time_builds(ro, indices, cfg.repeat)
+                    for b in names:
+                        run(groups[b], r, build, worker_cpus)
+                continue
+            if untimed_build is None:
+                untimed_build = time_builds(ro, indices, cfg.repeat)
             if cfg.jobs <= 1:
-                for b in untimed:
-                    run(groups[b], 0, build, None)
+                for b in names:
+                    run(groups[b], 0, untimed_build, None)
             else:
                 from concurrent.futures import ThreadPoolExecutor
 
                 with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
-                    for f in [pool.submit(run, groups[b], 0, build, None) for b in untimed]:
+                    futures = [pool.submit(run, groups[b], 0, untimed_build, None) for b in names]
+                    for f in futures:
                         f.result()
     finally:
-        for runner in kept.values():
-            runner.close()
         if bar is not None:
             bar.close()
+
+
+def schedule(
+    timed: Sequence[str], untimed: Sequence[str], rounds: int
+) -> list[tuple[str, int, list[str]]]:
+    """The order a scenario's groups run in: ``(kind, round, groups)`` steps.
+
+    ``kind`` is ``"timed"`` (round ``round`` of the timed groups, in
+    :func:`round_order`) or ``"untimed"`` (a batch of untimed groups, round 0).
+    With timed groups the rounds come first and last and the untimed groups
+    are dealt round-robin into ``rounds - 1`` batches between them (all after
+    the only round when ``rounds`` is 1), so the rounds span the scenario's
+    run; without timed groups there is one untimed batch.  Empty batches are
+    left out; every group appears exactly once per round it runs in.
+    """
+    rounds = max(1, int(rounds))
+    if not timed:
+        return [("untimed", 0, list(untimed))] if untimed else []
+    slots = max(1, rounds - 1)
+    batches = [list(untimed[k::slots]) for k in range(slots)]
+    steps: list[tuple[str, int, list[str]]] = []
+    for r in range(rounds):
+        steps.append(("timed", r, round_order(timed, r)))
+        if r < slots and batches[r]:
+            steps.append(("untimed", 0, batches[r]))
+    return steps
 
 
 def round_order(backends: Sequence[str], round_: int) -> list[str]:
@@ -228,7 +258,7 @@ class _Chain:
         self.done, self.add, self.skip = done, add, skip
         self.round = round_
         self.build = (build or {}).get(build_path(combo.backend), {})
-        # a runner handed in (a timed worker kept across rounds) is reset here, closed by its owner
+        # a runner handed in (opened for this round) is reset here and closed with the chain
         self.runner = runner if runner is not None else open_adapter(combo, cfg, cpus)
         self.runner.reset()
         self.prev: Any = None

@@ -43,14 +43,23 @@ class _InProcess:
         pass
 
 
-def open_adapter(combo: Combination, cfg: RunConfig, cpus: set[int] | None = None) -> Any:
+def open_adapter(
+    combo: Combination,
+    cfg: RunConfig,
+    cpus: set[int] | None = None,
+    affinity: set[int] | None = None,
+) -> Any:
     """Where an adapter runs.
 
     In this process for the home-grown solver when one job runs (or with
     ``isolate`` off), else in a worker process; a worker given ``cpus`` (a
     timed backend, :func:`walkqp.bench.replay.replay`) is pinned to them, and
     then the home-grown solver runs in a pinned worker too, like every other
-    timed backend.  An adapter that cannot be built (its factory raises, in
+    timed backend.  ``affinity`` (the untimed pool: every core the run may
+    use) is set on a worker without forcing isolation: a worker inherits the
+    affinity of the fork server it is forked from, and a fork server started
+    while the parent was pinned to one core would otherwise put every untimed
+    worker on that one core (``--jobs 2`` ran on one core that way).  An adapter that cannot be built (its factory raises, in
     this process or in the worker) gives a :class:`_Unbuildable` runner: every
     window of the combination becomes a failed ``status="error"`` row saying
     why, and the run goes on with the other combinations.
@@ -60,7 +69,7 @@ def open_adapter(combo: Combination, cfg: RunConfig, cpus: set[int] | None = Non
             return _InProcess(combo, cfg.time_limit)
         if not cfg.isolate and cpus is not None:
             return _InProcess(combo, cfg.time_limit)
-        return _Isolated(combo, cfg.time_limit, cpus)
+        return _Isolated(combo, cfg.time_limit, cpus or affinity)
     except Exception as exc:  # noqa: BLE001 - a user factory can raise anything
         return _Unbuildable(f"adapter could not be built: {type(exc).__name__}: {exc}")
 
@@ -115,3 +124,32 @@ class _Isolated:
 
     def close(self) -> None:
         self.iso.close()
+
+
+def fresh_fork_server() -> bool:
+    """Stop the fork server, so that the next worker starts a new one; True if it was stopped.
+
+    Workers are forks of :mod:`multiprocessing`'s fork server
+    (:mod:`walkqp.backends.isolation`), and a fork keeps its parent's memory
+    layout: every worker of one fork server shares its address-space layout
+    (ASLR is drawn at ``exec``), its loaded libraries and its heap.  A new fork
+    server is a new ``exec``, so the workers of each timed round sample that
+    process-level state afresh (Mytkowicz et al. 2009: layout alone moves
+    times by tens of percent), as two separate runs would.  Nothing is
+    stopped while a worker started by this process is alive (a fork server's
+    children report their exit status through it) or before a fork server
+    runs; the next worker then starts a new fork server with the same preload.
+    """
+    import multiprocessing as mp
+    from multiprocessing import forkserver
+
+    server = getattr(forkserver, "_forkserver", None)
+    if server is None or getattr(server, "_forkserver_pid", None) is None:
+        return False
+    if mp.active_children():
+        return False
+    try:
+        server._stop()
+    except Exception:  # noqa: BLE001 - private API: without it the old server is kept
+        return False
+    return True
