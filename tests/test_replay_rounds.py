@@ -10,38 +10,16 @@ import pandas as pd
 import pytest
 from test_runner import bench_args, tiny_scenario
 
-from walkqp.bench.replay import round_order, schedule
+from walkqp.bench.replay import round_marks
 from walkqp.bench.solving import fresh_fork_server
 from walkqp.cli import main
 
 
-def test_schedule_spreads_the_rounds_over_the_run():
-    timed, untimed = ["a", "b", "c"], ["u1", "u2", "u3", "u4", "u5"]
-    steps = schedule(timed, untimed, 3)
-    kinds = [k for k, _, _ in steps]
-    # rounds first and last, the untimed groups in the two batches between them
-    assert kinds == ["timed", "untimed", "timed", "untimed", "timed"]
-    assert [r for k, r, _ in steps if k == "timed"] == [0, 1, 2]
-    assert [names for k, r, names in steps if k == "timed"] == [
-        round_order(timed, r) for r in range(3)
-    ]
-    dealt = [g for k, _, names in steps if k == "untimed" for g in names]
-    assert sorted(dealt) == sorted(untimed)  # every untimed group exactly once
-    assert all(r == 0 for k, r, _ in steps if k == "untimed")
-    # five rounds: four batches; with fewer untimed groups than batches, no empty batch
-    steps5 = schedule(timed, ["u1", "u2"], 5)
-    assert [k for k, _, _ in steps5] == [
-        "timed",
-        "untimed",
-        "timed",
-        "untimed",
-        "timed",
-        "timed",
-        "timed",
-    ]
-    # one round: everything untimed after it; no timed groups: one batch
-    assert [k for k, _, _ in schedule(timed, untimed, 1)] == ["timed", "untimed"]
-    assert schedule([], untimed, 5) == [("untimed", 0, untimed)]
+def test_round_marks_spread_the_middle_rounds_evenly_over_the_untimed_rows():
+    # five rounds: 0 before the pool, 4 after it, 1-3 at a quarter, half, three quarters
+    assert round_marks(5, 100) == [(1, 25), (2, 50), (3, 75)]
+    assert round_marks(3, 7) == [(2 - 1, 4)]
+    assert round_marks(2, 100) == [] and round_marks(1, 100) == []
 
 
 def _log_rows(path: Path) -> pd.DataFrame:
@@ -81,6 +59,10 @@ def test_each_round_has_fresh_workers_and_the_untimed_pool_every_core(tmp_path):
         # untimed: every core, although its fork server was started by the pinned parent
         assert set(other["cores"]) == {",".join(str(c) for c in cores)}
     assert os.sched_getaffinity(0) == set(cores)  # the parent is unpinned again
+    # round 0 first, round 1 with the untimed pool parked half-way (2 of its 3 windows
+    # done, after its priming solve), round 2 last
+    order = "".join("r" if n == "rec" else "o" for n in df["name"])
+    assert order == "rrrr" + "ooo" + "rrrr" + "o" + "rrrr"
     w = pd.read_csv(out / "tiny" / "windows.csv")
     assert sorted(w[w["backend"] == "rec"]["round"].unique()) == [0, 1, 2]
 

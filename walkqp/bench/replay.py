@@ -73,17 +73,25 @@ def replay(
       meanwhile: with ``--jobs 2`` two workers and this process shared two
       cores, and the same comparison moved 2x between a one-job and a
       two-job run.
-    * Every round gets *fresh* worker processes, forked from a fresh fork
-      server (:func:`walkqp.bench.solving.fresh_fork_server`), and closes
-      them when it ends: process-level state (memory layout, allocator,
-      cache alignment) is drawn anew per round, so the spread over rounds
-      covers what differs between two runs, not only what differs between
-      three passes of the same processes.
+    * Every round gets *fresh* worker processes and closes them when it
+      ends, and the fork server they are forked from is a new process image
+      where it can be (:func:`walkqp.bench.solving.fresh_fork_server`):
+      round 0, the untimed pool and the last round each start a new one;
+      the middle rounds, which run while the pool's workers are parked,
+      fork from the pool's (a fork server is not stopped under live
+      workers).  So with three rounds each round has its own image, with
+      five the middle three share one.  Process-level state (memory layout,
+      allocator, cache alignment) is so drawn anew between rounds, and the
+      spread over rounds covers what differs between two runs, not only
+      what differs between passes of the same processes.
     * The *untimed* groups run once (round 0), ``cfg.jobs`` at a time, each
-      worker free to use every core the run was given, in ``rounds - 1``
-      batches *between* the rounds: the rounds are spread over the
-      scenario's run, so the machine's slow drift shows up in the spread
-      over rounds instead of biasing all of them alike.
+      worker free to use every core the run was given, *between* the
+      rounds: round 0 runs before them, the last round after them, and
+      round k once k / (rounds - 1) of their rows are done
+      (:func:`round_marks`), the pool parked meanwhile (:class:`_Gate`).
+      The rounds are spread over the scenario's run, so the machine's slow
+      drift shows up in the spread over rounds instead of biasing all of
+      them alike, and no core idles at a batch boundary.
 
     Each row carries the window's build time (:mod:`walkqp.bench.buildtime`),
     timed in this process before the solves of its round (once for the
@@ -131,85 +139,143 @@ def replay(
         round_: int,
         build: dict[str, dict[int, float]],
         cpus: Any,
+        gate: _Gate | None = None,
     ) -> None:
+        # an untimed group passes the gate before each piece of work (opening its
+        # workers, priming, each window), so a timed round finds the pool parked
         chains: list[_Chain] = []
+        held = gate.hold if gate is not None else contextlib.nullcontext
         try:
-            for combo in group:
-                chains.append(
-                    _Chain(
-                        ro,
-                        combo,
-                        cfg,
-                        sc.name,
-                        journal.done,
-                        add,
-                        skip,
-                        round_,
-                        build,
-                        cpus,
-                        open_adapter(combo, cfg, cpus, None if cpus else every_core),
-                    )  # fmt: skip
-                )
-            for ch in chains:
-                ch.prime(before)
-            for w in records:
+            with held():
+                for combo in group:
+                    chains.append(
+                        _Chain(
+                            ro,
+                            combo,
+                            cfg,
+                            sc.name,
+                            journal.done,
+                            add,
+                            skip,
+                            round_,
+                            build,
+                            cpus,
+                            open_adapter(combo, cfg, cpus, None if cpus else every_core),
+                        )  # fmt: skip
+                    )
                 for ch in chains:
-                    ch.step(w)
+                    ch.prime(before)
+            for w in records:
+                with held(len(chains)):
+                    for ch in chains:
+                        ch.step(w)
         finally:
             for ch in chains:
                 ch.close()
 
-    untimed_build: dict[str, dict[int, float]] | None = None
-    try:
-        for kind, r, names in schedule(timed, untimed, rounds):
-            if kind == "timed":
-                fresh_fork_server()  # this round's workers: a new process image
-                with _pinned_parent() as worker_cpus:
-                    build = time_builds(ro, indices, cfg.repeat)
-                    for b in names:
-                        run(groups[b], r, build, worker_cpus)
-                continue
-            if untimed_build is None:
-                untimed_build = time_builds(ro, indices, cfg.repeat)
-            if cfg.jobs <= 1:
-                for b in names:
-                    run(groups[b], 0, untimed_build, None)
-            else:
-                from concurrent.futures import ThreadPoolExecutor
+    def timed_round(r: int) -> None:
+        fresh_fork_server()  # a new process image, unless untimed workers are alive (parked)
+        with _pinned_parent() as worker_cpus:
+            build = time_builds(ro, indices, cfg.repeat)
+            for b in round_order(timed, r):
+                run(groups[b], r, build, worker_cpus)
 
-                with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
-                    futures = [pool.submit(run, groups[b], 0, untimed_build, None) for b in names]
+    middle = (
+        round_marks(rounds, len(records) * sum(len(groups[b]) for b in untimed)) if timed else []
+    )
+    try:
+        if timed:
+            timed_round(0)
+        if untimed:
+            from concurrent.futures import ThreadPoolExecutor
+
+            build = time_builds(ro, indices, cfg.repeat)
+            fresh_fork_server()  # the pool's own image, which the middle rounds fork from
+            gate = _Gate([rows for _, rows in middle])
+            with ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as pool:
+                futures = [pool.submit(run, groups[b], 0, build, None, gate) for b in untimed]
+                try:
+                    for r, _ in middle:
+                        gate.wait_parked(futures)  # at its mark, or the pool has ended
+                        try:
+                            timed_round(r)
+                        finally:
+                            gate.reopen()
+                finally:
+                    gate.reopen(final=True)
                     for f in futures:
                         f.result()
+        for r in range(1 + (len(middle) if untimed else 0), rounds):
+            timed_round(r)
     finally:
         if bar is not None:
             bar.close()
 
 
-def schedule(
-    timed: Sequence[str], untimed: Sequence[str], rounds: int
-) -> list[tuple[str, int, list[str]]]:
-    """The order a scenario's groups run in: ``(kind, round, groups)`` steps.
+def round_marks(rounds: int, untimed_rows: int) -> list[tuple[int, int]]:
+    """When the middle timed rounds run: ``(round, untimed rows done before it)``.
 
-    ``kind`` is ``"timed"`` (round ``round`` of the timed groups, in
-    :func:`round_order`) or ``"untimed"`` (a batch of untimed groups, round 0).
-    With timed groups the rounds come first and last and the untimed groups
-    are dealt round-robin into ``rounds - 1`` batches between them (all after
-    the only round when ``rounds`` is 1), so the rounds span the scenario's
-    run; without timed groups there is one untimed batch.  Empty batches are
-    left out; every group appears exactly once per round it runs in.
+    Round 0 runs before the untimed pool starts and round ``rounds - 1`` after
+    it ends; round k in between runs once ``k / (rounds - 1)`` of the untimed
+    rows are done, so the rounds are spread evenly over the scenario's run.
+    Empty for fewer than three rounds.
     """
     rounds = max(1, int(rounds))
-    if not timed:
-        return [("untimed", 0, list(untimed))] if untimed else []
-    slots = max(1, rounds - 1)
-    batches = [list(untimed[k::slots]) for k in range(slots)]
-    steps: list[tuple[str, int, list[str]]] = []
-    for r in range(rounds):
-        steps.append(("timed", r, round_order(timed, r)))
-        if r < slots and batches[r]:
-            steps.append(("untimed", 0, batches[r]))
-    return steps
+    return [(k, math.ceil(k * untimed_rows / (rounds - 1))) for k in range(1, rounds - 1)]
+
+
+class _Gate:
+    """Parks the untimed pool while a timed round runs.
+
+    Untimed work runs inside :meth:`hold`; once ``marks[0]`` untimed rows are
+    done the gate closes itself, so no untimed work starts after the mark;
+    :meth:`wait_parked` waits until the work in progress has ended (the
+    pool's worker processes stay up, idle), and :meth:`reopen` lets the pool
+    go on towards the next mark.  A timed round so never shares the machine
+    with an untimed solve, a worker start or a priming solve.
+    """
+
+    def __init__(self, marks: Sequence[int]) -> None:
+        self._cond = threading.Condition()
+        self._marks = sorted(marks)
+        self._open = not (self._marks and self._marks[0] <= 0)
+        self._busy = 0
+        self.done = 0
+
+    @contextlib.contextmanager
+    def hold(self, rows: int = 0) -> Iterator[None]:
+        with self._cond:
+            while not self._open:
+                self._cond.wait()
+            self._busy += 1
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._busy -= 1
+                self.done += rows
+                if self._marks and self.done >= self._marks[0]:
+                    self._open = False
+                self._cond.notify_all()
+
+    def wait_parked(self, futures: Sequence[Any]) -> bool:
+        """Wait until the next mark closed the gate and nothing holds it; False if the pool ended first."""
+        with self._cond:
+            while self._open or self._busy:
+                if self._open and all(f.done() for f in futures):
+                    return False
+                self._cond.wait(timeout=0.2)
+            return True
+
+    def reopen(self, final: bool = False) -> None:
+        """Pass the current mark (all marks with ``final``) and let the pool go on."""
+        with self._cond:
+            if self._marks:
+                self._marks.pop(0)
+            if final:
+                self._marks = []
+            self._open = not (self._marks and self.done >= self._marks[0])
+            self._cond.notify_all()
 
 
 def round_order(backends: Sequence[str], round_: int) -> list[str]:
