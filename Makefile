@@ -20,9 +20,14 @@ OK1 = || [ $$? -eq 1 ]
 
 # The full run: the five paper scenarios, each solve limited to 20 ms (the control
 # period of the constant and variable schemes: a slower solve is of no use to this
-# controller), the solver set's timed backends in pinned rounds, the others two
-# combinations at once, one per core, each in its own worker process.  With today's
-# 74 combinations per scenario it took about 24 minutes here (the target is 15).
+# controller; backends with a time limit of their own stop there), the solver set's
+# timed backends in pinned rounds (fresh worker processes each round, the rounds spread
+# over each scenario's run), the others two combinations at once, each in its own worker
+# process free to use both cores, between the rounds.  With today's 74 combinations per
+# scenario it took about 24 minutes here while the others ran on one core only (a fork
+# server started by the pinned parent); with both cores the committed run's own progress
+# times give about 15 minutes: 279 s of rounds + 1076 s / 2 of the others + about 60 s
+# of reference rollouts and reports.
 bench: $(STAMP)
 	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --jobs 2 --out results $(OK1)
 

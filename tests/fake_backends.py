@@ -162,3 +162,27 @@ class _ProcessRecorder(_Fake):
 
 def process_recording(variant, settings):
     return _ProcessRecorder(variant, settings)
+
+
+class _CommitCounter(_Fake):
+    """Reports as ``iterations`` how many commits it received since the last reset."""
+
+    def __init__(self, variant, settings):
+        super().__init__(variant, settings, "count")
+        self.commits = 0
+
+    def reset(self):
+        self.commits = 0
+
+    def commit(self, qp, outcome):
+        self.commits += 1
+
+    def solve(self, qp, previous, previous_qp):
+        out = super().solve(qp, previous, previous_qp)
+        out.x = np.zeros(qp.n_vars)
+        out.iterations = self.commits
+        return out
+
+
+def commit_counting(variant, settings):
+    return _CommitCounter(variant, settings)

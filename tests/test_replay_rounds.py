@@ -109,3 +109,24 @@ def test_the_run_time_limit_reaches_every_time_honouring_backend_natively():
         assert kwargs[B.NATIVE_TIME_LIMIT[b]] == pytest.approx(0.02), (b, v)
         checked += 1
     assert checked > 0
+
+
+def test_a_commit_is_not_waited_for_but_reaches_the_worker_before_the_next_solve(rollouts):
+    import sys
+
+    from walkqp.backends.isolation import IsolatedAdapter
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    qp = rollouts("nominal").windows[0].qp
+    with IsolatedAdapter("fake_backends:commit_counting", "cold", "high_accuracy", 1.0) as a:
+        first = a.solve(qp, None, None)
+        assert first.iterations == 0
+        for _ in range(3):
+            a.commit(qp, first)  # sent, not acknowledged yet
+        assert a._unacked == 3
+        assert a.solve(qp, None, None).iterations == 3  # in order: the commits came first
+        assert a._unacked == 0  # their acknowledgements were read with the outcomes
+        a.commit(qp, first)
+        a.reset()  # reads the pending acknowledgement first, then its own
+        assert a._unacked == 0
+        assert a.solve(qp, None, None).iterations == 0

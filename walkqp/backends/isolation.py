@@ -416,6 +416,7 @@ class IsolatedAdapter:
         self._holder: dict[str, Any] = {"worker": None}
         self._finalizer = weakref.finalize(self, _finalize, self._holder)
         self._pending_restart_note = False
+        self._unacked = 0  # commits sent whose acknowledgement has not been read yet
         self._start()
 
     # -- worker management -------------------------------------------------
@@ -439,6 +440,7 @@ class IsolatedAdapter:
             list(sys.path),
         )
         worker = _Worker(self._ctx, args, self.startup_timeout_s)
+        self._unacked = 0
         if self.cpus and hasattr(os, "sched_setaffinity"):
             os.sched_setaffinity(worker.process.pid, self.cpus)
         self._holder["worker"] = worker
@@ -523,6 +525,8 @@ class IsolatedAdapter:
             if msg[0] == "outcome":
                 outcomes.append(msg[1])
                 t_last = time.monotonic()
+            elif msg[0] == "ack":  # a commit's, sent before this solve
+                self._unacked = max(0, self._unacked - 1)
             elif msg[0] == "done":
                 break
         ipc_wall = time.monotonic() - t_start
@@ -557,6 +561,12 @@ class IsolatedAdapter:
         if worker is None or not worker.alive():
             return "no live worker"
         try:
+            while self._unacked:  # the acknowledgements of earlier commits come first
+                if not worker.conn.poll(self.time_limit + self.margin_s):
+                    self._drop_worker()
+                    return "worker did not acknowledge; killed"
+                if worker.conn.recv()[0] == "ack":
+                    self._unacked -= 1
             worker.conn.send(msg)
             if not worker.conn.poll(self.time_limit + self.margin_s):
                 self._drop_worker()
@@ -568,11 +578,23 @@ class IsolatedAdapter:
         return reply[1]
 
     def commit(self, qp: WindowQP, outcome: SolveOutcome) -> None:
-        """Forward the committed outcome to the worker's adapter."""
+        """Forward the committed outcome to the worker's adapter, without waiting for it.
+
+        The worker handles messages in order, so the next solve finds the
+        commit done; its acknowledgement is read with the next solve's
+        outcomes (or before the next reset).  Not waiting saves a pipe round
+        trip per window: 2.7 ms measured here (two wake-ups of a sleeping
+        process), a fifth of a timed round.  A worker that died on the commit
+        is found by the next solve (``status="crash"``), as before.
+        """
         worker = self._worker
         if worker is None or not worker.alive():
             return  # the next solve starts a fresh worker (state lost, noted there)
-        self._request(("commit", worker.encode(qp), outcome))
+        try:
+            worker.conn.send(("commit", worker.encode(qp), outcome))
+            self._unacked += 1
+        except (OSError, ValueError, BrokenPipeError):
+            self._drop_worker()
 
     def reset(self) -> None:
         """Start of a new sequence: reset the worker's adapter."""
