@@ -24,10 +24,11 @@ OK1 = || [ $$? -eq 1 ]
 # timed backends in pinned rounds (fresh worker processes each round, the rounds spread
 # over each scenario's run), the others two combinations at once, each in its own worker
 # process free to use both cores, between the rounds.  With today's 74 combinations per
-# scenario it took about 24 minutes here while the others ran on one core only (a fork
-# server started by the pinned parent); with both cores the committed run's own progress
-# times give about 15 minutes: 279 s of rounds + 1076 s / 2 of the others + about 60 s
-# of reference rollouts and reports.
+# scenario it took about 24 minutes here, while the others ran on one core only (a fork
+# server started by the pinned parent).  Not yet measured on a quiet machine since: from
+# the committed run's progress times, 279 s of rounds + about 816 s of the others on two
+# cores (rows stopped at their 20 ms limit gain nothing from the second core) + about 60 s
+# of rollouts and reports is about 19 minutes, over the 15-minute target.
 bench: $(STAMP)
 	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --jobs 2 --out results $(OK1)
 
