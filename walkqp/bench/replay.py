@@ -61,7 +61,7 @@ def replay(
     variants are taken side by side: on a shared machine whose speed drifts
     over seconds, guess / oracle / floor or hot / cold are paired per window.
 
-    The groups run in the order of :func:`schedule`:
+    The groups run in this order:
 
     * the *timed* backends (``cfg.timed``, the ones whose times reports
       compare as ratios), under the run's leading settings profile
