@@ -154,3 +154,53 @@ class _StructureProbe(_Fake):
 
 def structure_probe(variant, settings):
     return _StructureProbe(variant, settings, "probe")
+
+
+class _ProcessRecorder(_Fake):
+    """Solves nothing; appends ``<name> <round-free pid> <affinity> <window>`` at every solve.
+
+    The pid and the CPU affinity are the worker process's, so a test can see
+    which process (and on which cores) solved each window.
+    """
+
+    def __init__(self, variant, settings):
+        super().__init__(variant, settings, "record")
+        self.log, self.name = settings["log"], settings["name"]
+
+    def solve(self, qp, previous, previous_qp):
+        import os
+
+        cores = ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
+        with open(self.log, "a") as fh:
+            fh.write(f"{self.name} {os.getpid()} {os.getppid()} {cores} {qp.index}\n")
+        out = super().solve(qp, previous, previous_qp)
+        out.x = np.zeros(qp.n_vars)
+        return out
+
+
+def process_recording(variant, settings):
+    return _ProcessRecorder(variant, settings)
+
+
+class _CommitCounter(_Fake):
+    """Reports as ``iterations`` how many commits it received since the last reset."""
+
+    def __init__(self, variant, settings):
+        super().__init__(variant, settings, "count")
+        self.commits = 0
+
+    def reset(self):
+        self.commits = 0
+
+    def commit(self, qp, outcome):
+        self.commits += 1
+
+    def solve(self, qp, previous, previous_qp):
+        out = super().solve(qp, previous, previous_qp)
+        out.x = np.zeros(qp.n_vars)
+        out.iterations = self.commits
+        return out
+
+
+def commit_counting(variant, settings):
+    return _CommitCounter(variant, settings)
