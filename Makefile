@@ -23,14 +23,12 @@ OK1 = || [ $$? -eq 1 ]
 # controller; backends with a time limit of their own stop there), the solver set's
 # timed backends in pinned rounds (fresh worker processes each round, the rounds spread
 # over each scenario's run), the others two combinations at once, each in its own worker
-# process free to use both cores, between the rounds.  With today's 74 combinations per
-# scenario it took about 24 minutes here, while the others ran on one core only (a fork
-# server started by the pinned parent).  Not yet measured on a quiet machine since: from
-# the committed run's progress times, 279 s of rounds + about 816 s of the others on two
-# cores (rows stopped at their 20 ms limit gain nothing from the second core) + about 60 s
-# of rollouts and reports is about 19 minutes, over the 15-minute target.
+# process free to use both cores, between the rounds.  A combination over the limit on
+# each of its first 30 windows is not solved on the other 270 (--give-up-after 30: its
+# rows say so, status skipped): ECOS and QTQP have no time limit of their own and take
+# 60-80 ms a window.  The wall time of the committed run is in results/README.md.
 bench: $(STAMP)
-	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --jobs 2 --out results $(OK1)
+	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --give-up-after 30 --jobs 2 --out results $(OK1)
 
 quick: $(STAMP)
 	$(BIN)/walkqp-bench --scenario all --quick --solvers quick --out results-quick $(OK1)

@@ -514,3 +514,36 @@ def test_export_and_scale_refuse_bad_input_before_writing(tmp_path, capsys):
     assert "no_such_module_y" in capsys.readouterr().err and not out.exists()
     assert main(["scale", "--repeat", "0", "--out", str(out)]) == 2
     assert "--repeat: must be at least 1" in capsys.readouterr().err and not out.exists()
+
+
+def test_give_up_after_k_windows_over_the_time_limit(tmp_path, monkeypatch):
+    """--give-up-after K: a backend over the limit on each of its first K windows is recorded,
+    not solved, on the others; a backend within the limit is solved everywhere."""
+    monkeypatch.syspath_prepend(str(HERE))
+    scen = tiny_scenario(tmp_path)
+    sset = solver_set(
+        tmp_path,
+        QUADPROG
+        + '[[solver]]\nbackend = "fake_slow"\ncallable = "fake_backends:slow"\nvariants = ["cold"]\n',
+    )
+    out = tmp_path / "res"
+    args = run_args(scen, sset, out, "--time-limit", "0.2", "--windows", "0:3")
+    code = main([*args, "--give-up-after", "1"])
+    assert code == 1
+    df = pd.read_csv(out / "tiny" / "windows.csv").sort_values("window")
+    slow = df[df["backend"] == "fake_slow"]
+    assert slow["status"].tolist() == ["time_limit", "skipped", "skipped"]
+    assert not slow["success"].any()
+    assert slow["reason"].iloc[1:].str.contains("first 1 window ").all()
+    assert slow["time_median_s"].iloc[1:].isna().all()  # nothing was timed
+    quad = df[df["backend"] == "quadprog"]
+    assert len(quad) == 3 and quad["success"].all()
+    import json
+
+    run = json.loads((out / "tiny" / "run_time.json").read_text())
+    assert run["wall_s"] > 0.3 and run["give_up_after"] == 1  # the slow window's 0.3 s at least
+    # without the option every window is solved
+    out2 = tmp_path / "res2"
+    main(run_args(scen, sset, out2, "--time-limit", "0.2", "--windows", "0:3"))
+    df2 = pd.read_csv(out2 / "tiny" / "windows.csv")
+    assert set(df2[df2["backend"] == "fake_slow"]["status"]) == {"time_limit"}

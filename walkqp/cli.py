@@ -23,6 +23,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -149,6 +150,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         timed=sset.timed,
         rounds=args.rounds if args.rounds is not None else (1 if args.quick else sset.rounds),
+        give_up_after=args.give_up_after,
     )
     try:
         expand(sset, settings)
@@ -170,6 +172,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             phase = sc.name
             t1 = time.perf_counter()
             df, summary, messages = run_scenario(sc, sset, cfg, out, on_reference=scenario_baseline)
+            _record_wall_time(out / sc.name, time.perf_counter() - t1, cfg)
             for m in messages:
                 print(m if m.startswith("info: ") else f"note: {m}", file=sys.stderr)
             if any(not m.startswith(("skipped", "info: ")) for m in messages):
@@ -193,6 +196,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         pins.unregister() if hasattr(pins, "unregister") else None
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return code
+
+
+def _record_wall_time(folder: Path, seconds: float, cfg: Any) -> None:
+    """``run_time.json`` beside a scenario's tables: its wall time and how it ran."""
+    import json
+
+    from walkqp.bench.files import write_text
+
+    write_text(
+        folder / "run_time.json",
+        json.dumps(
+            {"wall_s": round(seconds, 1), "jobs": cfg.jobs, "rounds": cfg.rounds,
+             "time_limit_s": cfg.time_limit, "give_up_after": cfg.give_up_after},
+            indent=2,
+        ) + "\n",
+    )  # fmt: skip
 
 
 def _quick_windows(scenarios) -> list[int]:
@@ -415,6 +434,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_seconds,
         default=1.0,
         help="per-solve time limit in seconds, by the adapter's or the harness's clock, whichever is slower (default 1)",
+    )
+    r.add_argument(
+        "--give-up-after",
+        type=positive_int,
+        default=0,
+        metavar="K",
+        help="replay: a combination over the time limit on each of its first K windows is not "
+        "solved on the others; their rows are recorded with status 'skipped' (default: never)",
     )
     r.add_argument(
         "--rounds",

@@ -45,6 +45,9 @@ class RunConfig:
     #: closed loop: per-step budgets (walkqp.backends.budget.Budget), each run
     #: for every combination; empty = no budget (a failed solve ends the rollout)
     budgets: Sequence[Any] = ()
+    #: replay: a combination whose first K windows all went over ``time_limit`` is
+    #: not solved on the others (their rows say so, status ``skipped``); 0 = never
+    give_up_after: int = 0
 
 
 def expand(solver_set: SolverSet, settings: Iterable[str]) -> tuple[list[Combination], list[str]]:

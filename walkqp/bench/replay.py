@@ -11,6 +11,11 @@ repeat budget (10 ms of solve time per window by default) stops repeating a
 slow backend early: a 1 ms solve gets its 5 repeats, a 20 ms solve one (the
 row says how many repeats it got).  A solve slower than the time limit is a
 failure even when it found the solution (qpbenchmark's runtime rule).
+With ``give_up_after = K`` (``--give-up-after``) a combination over the time
+limit on each of its first K windows is not solved on the others: their rows
+are recorded, failed, with status ``skipped`` and the reason (a controller
+could not use that backend at this period; solving 300 windows to learn it
+again costs minutes of a full run).
 
 The first replayed window is preceded by an untimed, unrecorded solve of the
 window before it (for window 0, the last settling window), so warm and hot
@@ -28,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from walkqp.backends.contract import SolveOutcome
 from walkqp.bench.buildtime import build_path, time_builds
 from walkqp.bench.journal import Journal
 from walkqp.bench.plan import Combination, RunConfig
@@ -37,6 +43,10 @@ from walkqp.bench.solving import fresh_fork_server, open_adapter
 from walkqp.mpc.closedloop import Rollout
 from walkqp.mpc.qp import WindowQP
 from walkqp.mpc.scenario import Scenario
+
+#: statuses of a window that went over the time limit: by the harness's rule, or
+#: stopped by the backend's own limit
+OVER_TIME = frozenset({"time_limit", "timeout"})
 
 
 def _window_before(ro: Rollout, index: int) -> Any:
@@ -330,6 +340,8 @@ class _Chain:
         self.prev: Any = None
         self.prev_qp: WindowQP | None = None
         self.chain_broken = False
+        #: windows solved so far, all of them over the time limit (None once one was not)
+        self.over: int | None = 0
 
     def prime(self, before: Any) -> None:
         """An untimed, unrecorded solve of the window before the first one.
@@ -357,6 +369,29 @@ class _Chain:
             else ""
         )
         self.chain_broken = False
+        k = cfg.give_up_after
+        if k and self.over is not None and self.over >= k:
+            # too slow for this controller on every window so far: recorded, not solved
+            why = (
+                f"not solved: over the {cfg.time_limit:g} s time limit on each of its first "
+                f"{k} window{'s' if k > 1 else ''} (--give-up-after {k})"
+            )
+            outs = [SolveOutcome.failure("skipped", why)]
+            self.add(
+                make_row(
+                    self.sc_name,
+                    w.qp,
+                    combo,
+                    outs,
+                    w.x,
+                    "replay",
+                    note,
+                    cfg.time_limit,
+                    self.round,
+                    self.build.get(w.qp.index, math.nan),
+                )  # fmt: skip
+            )
+            return
         if self.prev_qp is not None and self.prev_qp.index != w.qp.index - 1:
             self.prev = self.prev_qp = None  # a subset with a gap: no previous window
         outs = self.runner.solve_many(
@@ -364,20 +399,21 @@ class _Chain:
         )
         out = outs[-1]
         self.runner.commit(w.qp, out)
-        self.add(
-            make_row(
-                self.sc_name,
-                w.qp,
-                combo,
-                outs,
-                w.x,
-                "replay",
-                note,
-                cfg.time_limit,
-                self.round,
-                self.build.get(w.qp.index, math.nan),
-            )
+        row = make_row(
+            self.sc_name,
+            w.qp,
+            combo,
+            outs,
+            w.x,
+            "replay",
+            note,
+            cfg.time_limit,
+            self.round,
+            self.build.get(w.qp.index, math.nan),
         )
+        self.add(row)
+        if self.over is not None:
+            self.over = self.over + 1 if row["status"] in OVER_TIME else None
         self.prev, self.prev_qp = (out, w.qp) if out.found else (None, None)
 
     def close(self) -> None:

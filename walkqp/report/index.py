@@ -67,6 +67,7 @@ def _readme(
 ) -> Path:
     lines = ["# Results", "", *header_lines(env, env_problem), "## Scenarios", ""]
     body = []
+    walls: list[float | None] = []
     for name in present:
         st = load_tables(out_dir, name)
         rep = out_dir / name / "report.md"
@@ -90,16 +91,31 @@ def _readme(
                 best = f"{r['backend']}/{r['variant']} ({_fmt(r['time_median_s'], 'ms')} ms)"
         desc = str(st.scenario.get("description", ""))
         desc = desc if len(desc) <= 120 else desc[:117].rstrip() + "..."
-        body.append([link, n, best, desc])
+        wall = _wall_time(out_dir / name)
+        walls.append(wall)
+        body.append([link, n, best, "-" if wall is None else f"{wall:.0f} s", desc])
     if body:
         lines += [
             md_table(
-                ["scenario", "windows", f"fastest solver on {HIGH} (median)", "description"],
+                [
+                    "scenario",
+                    "windows",
+                    f"fastest solver on {HIGH} (median)",
+                    "wall time",
+                    "description",
+                ],
                 body,
-                "lrll",
+                "lrlrl",
             ),
             "",
         ]
+        if walls and all(w is not None for w in walls):
+            total = sum(walls)
+            lines += [
+                f"Wall time of the scenarios' runs (`run_time.json`, measured by `walkqp-bench`): "
+                f"{total:.0f} s = {int(total // 60)} min {total % 60:.0f} s in all, reports and figures not included.",
+                "",
+            ]
     else:
         lines += ["*No scenario folder in this run.*", ""]
     absent = [n for n in BUILTIN if n not in present]
@@ -119,6 +135,16 @@ def _readme(
     lines += [f"- [{p.stem}]({PAPER_DIR}/{p.name})" for p in figs]
     lines += _studies(out_dir)
     return write_text(out_dir / "README.md", "\n".join(lines).rstrip() + "\n")
+
+
+def _wall_time(folder: Path) -> float | None:
+    """The scenario run's wall time in s (``run_time.json``), None when absent or unreadable."""
+    import json
+
+    try:
+        return float(json.loads((folder / "run_time.json").read_text())["wall_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def _studies(out_dir: Path) -> list[str]:
