@@ -49,6 +49,7 @@ def _claim(
     if r.ok:
         c.measured = r.value
         c.spread = r.text()
+        c.lo, c.hi = r.lo, r.hi
         c.source = (
             f"{where}/windows.csv, {HIGH}, successful windows: {what} "
             f"({r.a * 1e3:.3g} ms / {r.b * 1e3:.3g} ms)"

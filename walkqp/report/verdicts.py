@@ -16,6 +16,9 @@ class _Claim:
     verdict: str = "n/a"
     #: the spread of a measured timing ratio (rounds or a bootstrap interval), text
     spread: str = ""
+    #: that spread's bounds (NaN when the claim has none)
+    lo: float = math.nan
+    hi: float = math.nan
 
 
 def _check(c: _Claim, ok: Callable[[float], bool]) -> None:
