@@ -26,9 +26,11 @@ OK1 = || [ $$? -eq 1 ]
 # process free to use both cores, between the rounds.  A combination over the limit on
 # each of its first 30 windows is not solved on the other 270 (--give-up-after 30: its
 # rows say so, status skipped): ECOS and QTQP have no time limit of their own and take
-# 60-80 ms a window.  The wall time of the committed run is in results/README.md.
+# 60-80 ms a window.  A window is solved up to 5 times, until its solves add up to more
+# than 5 ms (--repeat-budget 0.005: a solve under 1.25 ms keeps its 5 repeats).
+# The wall time of the committed run is in results/README.md.
 bench: $(STAMP)
-	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --give-up-after 30 --jobs 2 --out results $(OK1)
+	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --give-up-after 30 --repeat-budget 0.005 --jobs 2 --out results $(OK1)
 
 quick: $(STAMP)
 	$(BIN)/walkqp-bench --scenario all --quick --solvers quick --out results-quick $(OK1)

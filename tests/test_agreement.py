@@ -22,7 +22,9 @@ def _run(folder, guess_factor: float = 1.0, seed: int = 0) -> None:
     for (b, v), t in TIMES.items():
         for r in range(3):
             for w in range(40):
-                tt = t * (guess_factor if v == "guess" else 1.0) * (1 + 0.01 * rng.standard_normal())
+                tt = (
+                    t * (guess_factor if v == "guess" else 1.0) * (1 + 0.01 * rng.standard_normal())
+                )
                 build = 5e-6 if b == "walkqp" else 15e-6
                 rows.append(
                     {"scenario": "nominal", "window": w, "backend": b, "variant": v,

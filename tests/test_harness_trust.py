@@ -547,3 +547,14 @@ def test_give_up_after_k_windows_over_the_time_limit(tmp_path, monkeypatch):
     main(run_args(scen, sset, out2, "--time-limit", "0.2", "--windows", "0:3"))
     df2 = pd.read_csv(out2 / "tiny" / "windows.csv")
     assert set(df2[df2["backend"] == "fake_slow"]["status"]) == {"time_limit"}
+
+
+def test_gurobi_numeric_statuses_are_words():
+    """qpsolvers hands Gurobi's status as a number: 9 is its time limit, which the
+    time-limit rules (and --give-up-after) must recognise."""
+    from walkqp.backends.qpsolvers import _raw_status, classify_status
+
+    assert classify_status(_raw_status("gurobi", {"status": 9})) == "timeout"
+    assert classify_status(_raw_status("gurobi", {"status": 7})) == "iteration_limit"
+    assert classify_status(_raw_status("gurobi", {"status": 3})) == "infeasible"
+    assert _raw_status("gurobi", {"status": 99}) == "gurobi status 99"

@@ -151,6 +151,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         timed=sset.timed,
         rounds=args.rounds if args.rounds is not None else (1 if args.quick else sset.rounds),
         give_up_after=args.give_up_after,
+        repeat_budget_s=args.repeat_budget,
     )
     try:
         expand(sset, settings)
@@ -420,6 +421,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--repeat", type=positive_int, help="solves per window and backend (default 5; quick 1)"
+    )
+    r.add_argument(
+        "--repeat-budget",
+        type=positive_seconds,
+        default=0.01,
+        metavar="SECONDS",
+        help="stop repeating a window once its solves add up to more than this (default 0.01)",
     )
     r.add_argument("--windows", help="subset of recorded windows, e.g. 0:100 or 120,132")
     r.add_argument("--out", default="results", help="output folder (default results)")

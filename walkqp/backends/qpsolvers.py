@@ -109,11 +109,27 @@ def _qpsolvers_iterations(backend: str, extras: dict) -> tuple[int | None, int |
     return None, None
 
 
+#: Gurobi's status codes as words (https://docs.gurobi.com/projects/optimizer/en/current/reference/numericcodes/statuscodes.html)
+_GUROBI_STATUS = {
+    2: "optimal",
+    3: "infeasible",
+    4: "infeasible or unbounded",
+    5: "unbounded",
+    7: "iteration limit",
+    9: "time limit",
+    12: "numeric error",
+    13: "suboptimal (inaccurate)",
+}
+
+
 def _raw_status(backend: str, extras: dict) -> str:
     try:
         if backend in ("osqp", "proxqp", "piqp", "qpalm"):
             return str(extras["info"].status)
-        if backend in ("clarabel", "cvxopt", "kvxopt", "scs", "qtqp", "gurobi"):
+        if backend == "gurobi":  # Gurobi's numeric status codes (GRB.Status)
+            code = extras["status"]
+            return _GUROBI_STATUS.get(int(code), f"gurobi status {code}")
+        if backend in ("clarabel", "cvxopt", "kvxopt", "scs", "qtqp"):
             return str(extras["status"])
         if backend == "sip":
             return str(extras["sip_output"].exit_status)
