@@ -376,21 +376,7 @@ class _Chain:
                 f"not solved: over the {cfg.time_limit:g} s time limit on each of its first "
                 f"{k} window{'s' if k > 1 else ''} (--give-up-after {k})"
             )
-            outs = [SolveOutcome.failure("skipped", why)]
-            self.add(
-                make_row(
-                    self.sc_name,
-                    w.qp,
-                    combo,
-                    outs,
-                    w.x,
-                    "replay",
-                    note,
-                    cfg.time_limit,
-                    self.round,
-                    self.build.get(w.qp.index, math.nan),
-                )  # fmt: skip
-            )
+            self.add(self._row(w, [SolveOutcome.failure("skipped", why)], note))
             return
         if self.prev_qp is not None and self.prev_qp.index != w.qp.index - 1:
             self.prev = self.prev_qp = None  # a subset with a gap: no previous window
@@ -399,22 +385,18 @@ class _Chain:
         )
         out = outs[-1]
         self.runner.commit(w.qp, out)
-        row = make_row(
-            self.sc_name,
-            w.qp,
-            combo,
-            outs,
-            w.x,
-            "replay",
-            note,
-            cfg.time_limit,
-            self.round,
-            self.build.get(w.qp.index, math.nan),
-        )
+        row = self._row(w, outs, note)
         self.add(row)
         if self.over is not None:
             self.over = self.over + 1 if row["status"] in OVER_TIME else None
         self.prev, self.prev_qp = (out, w.qp) if out.found else (None, None)
+
+    def _row(self, w: Any, outs: list[Any], note: str) -> dict[str, Any]:
+        """The table row of window ``w`` from its outcomes."""
+        return make_row(
+            self.sc_name, w.qp, self.combo, outs, w.x, "replay", note, self.cfg.time_limit,
+            self.round, self.build.get(w.qp.index, math.nan),
+        )  # fmt: skip
 
     def close(self) -> None:
         self.runner.close()

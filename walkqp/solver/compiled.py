@@ -33,6 +33,8 @@ per window; the Python versions stay the reference and the general path.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, types
 
@@ -63,6 +65,94 @@ def signatures(ret: object, *args: object) -> list:
         }
         out.append(ret(*[sub.get(a, a) if isinstance(a, str) else a for a in args]))
     return out
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _assemble(B, R, Q, ks, nrm, W, kw, n_fixed, S, wx, wy, idx):  # noqa: ANN001, ANN202
+    """S = C P^-1 C' (lower triangle) of [A; G_W], with each row's axis weights and index."""
+    me = 2 * n_fixed
+    k = me + kw
+    for c in range(me):
+        j = c if c < n_fixed else c - n_fixed
+        wx[c] = 1.0 if c < n_fixed else 0.0
+        wy[c] = 1.0 - wx[c]
+        idx[c] = j
+    for i in range(kw):
+        r = W[i]
+        wx[me + i] = nrm[r, 0]
+        wy[me + i] = nrm[r, 1]
+        idx[me + i] = ks[r]
+    for c in range(k):
+        for e in range(c + 1):
+            w = wx[c] * wx[e] + wy[c] * wy[e]
+            if c >= me and e >= me:
+                v = Q[idx[c], idx[e]]
+            elif c >= me:
+                v = R[idx[c], idx[e]]
+            else:
+                v = B[idx[c], idx[e]]
+            S[c, e] = w * v
+    return k
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _cholesky(S, k):  # noqa: ANN001, ANN202
+    """In-place lower Cholesky of S[:k, :k]; False when not positive definite (dposv's test)."""
+    for j in range(k):
+        s = S[j, j]
+        for p in range(j):
+            s -= S[j, p] * S[j, p]
+        if not s > 0.0:
+            return False
+        s = math.sqrt(s)
+        S[j, j] = s
+        for i in range(j + 1, k):
+            v = S[i, j]
+            for p in range(j):
+                v -= S[i, p] * S[j, p]
+            S[i, j] = v / s
+    return True
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _chol_solve(S, k, v):  # noqa: ANN001, ANN202
+    """v <- S^-1 v with the factor of :func:`_cholesky`."""
+    for i in range(k):
+        a = v[i]
+        for p in range(i):
+            a -= S[i, p] * v[p]
+        v[i] = a / S[i, i]
+    for i in range(k - 1, -1, -1):
+        a = v[i]
+        for p in range(i + 1, k):
+            a -= S[p, i] * v[p]
+        v[i] = a / S[i, i]
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _zmp(M, x, N, Zx, Zy):  # noqa: ANN001, ANN202
+    """Z = Pzu [x^x, x^y] (rows of the lower triangle)."""
+    for i in range(N):
+        sx = 0.0
+        sy = 0.0
+        for j in range(i + 1):
+            sx += M[i, j] * x[j]
+            sy += M[i, j] * x[N + j]
+        Zx[i] = sx
+        Zy[i] = sy
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _axes_product(A, q, N, out_x, out_y):  # noqa: ANN001, ANN202
+    """``out = A [q^x, q^y]`` per axis, for an (N, N) A (row sweeps, contiguous)."""
+    for i in range(N):
+        sx = 0.0
+        sy = 0.0
+        for j in range(N):
+            sx += A[i, j] * q[j]
+            sy += A[i, j] * q[N + j]
+        out_x[i] = sx
+        out_y[i] = sy
 
 
 @njit(cache=True, nogil=True, fastmath=True)
@@ -100,79 +190,34 @@ def _first_core(
             return OUT_OF_RANGE, 0.0
     if k > 2 * N:
         return TOO_MANY, 0.0
-    # x_n = P^-1 q, per axis x_n = B q^axis (B symmetric: row sweeps, contiguous)
     xn = np.empty(2 * N)
-    for i in range(N):
-        sx = 0.0
-        sy = 0.0
-        for j in range(N):
-            sx += B[i, j] * q[j]
-            sy += B[i, j] * q[N + j]
-        xn[i] = sx
-        xn[N + i] = sy
-    # per row c: its axis weights, its sample (G) or jerk (A), d_c and (C x_n)_c
+    _axes_product(B, q, N, xn[:N], xn[N:])  # x_n = P^-1 q
+    # per row c: its axis weights, its sample (G) or jerk (A), d_c and (C x_n)_c + d_c
+    S = np.empty((k, k))
     wx = np.empty(k)
     wy = np.empty(k)
     idx = np.empty(k, np.int64)
+    _assemble(B, R, Q, ks, nrm, W, kw, n_fixed, S, wx, wy, idx)
     d = np.empty(k)
     t = np.empty(k)
     for c in range(me):
-        j = c if c < n_fixed else c - n_fixed
-        wx[c] = 1.0 if c < n_fixed else 0.0
-        wy[c] = 1.0 - wx[c]
-        idx[c] = j
+        j = idx[c]
         d[c] = b[c]
         t[c] = (xn[j] if c < n_fixed else xn[N + j]) + d[c]
     for i in range(kw):
         c = me + i
-        r = W[i]
-        kr = ks[r]
-        wx[c] = nrm[r, 0]
-        wy[c] = nrm[r, 1]
-        idx[c] = kr
-        d[c] = h[r]
+        kr = idx[c]
+        d[c] = h[W[i]]
         zx = 0.0
         zy = 0.0
         for j in range(N):
             zx += R[kr, j] * q[j]
             zy += R[kr, j] * q[N + j]
         t[c] = wx[c] * zx + wy[c] * zy + d[c]  # a_r . (Pzu x_n)_k + h_r
-    # S = C P^-1 C' from the precomputed B, R, Q; lower Cholesky in place
-    S = np.empty((k, k))
-    for c in range(k):
-        for e in range(c + 1):
-            w = wx[c] * wx[e] + wy[c] * wy[e]
-            if c >= me and e >= me:
-                v = Q[idx[c], idx[e]]
-            elif c >= me:  # G row c, A row e
-                v = R[idx[c], idx[e]]
-            else:
-                v = B[idx[c], idx[e]]
-            S[c, e] = w * v
-    for j in range(k):
-        s = S[j, j]
-        for p in range(j):
-            s -= S[j, p] * S[j, p]
-        if not s > 0.0:  # dposv's test: not positive definite (or NaN)
-            return SINGULAR, 0.0
-        s = np.sqrt(s)
-        S[j, j] = s
-        for i in range(j + 1, k):
-            v = S[i, j]
-            for p in range(j):
-                v -= S[i, p] * S[j, p]
-            S[i, j] = v / s
+    if not _cholesky(S, k):  # dposv's test: not positive definite (or NaN)
+        return SINGULAR, 0.0
     mu = t.copy()
-    for i in range(k):
-        v = mu[i]
-        for p in range(i):
-            v -= S[i, p] * mu[p]
-        mu[i] = v / S[i, i]
-    for i in range(k - 1, -1, -1):
-        v = mu[i]
-        for p in range(i + 1, k):
-            v -= S[p, i] * mu[p]
-        mu[i] = v / S[i, i]
+    _chol_solve(S, k, mu)
     # x = -x_n + P^-1 C' mu: per row, mu_c w_c times R_k (G) or B_j (A)
     for i in range(2 * N):
         x[i] = -xn[i]
@@ -200,14 +245,7 @@ def _first_core(
     # feasibility of every row: Z = Pzu [x^x, x^y] (rows of the lower triangle)
     Zx = np.empty(N)
     Zy = np.empty(N)
-    for i in range(N):
-        sx = 0.0
-        sy = 0.0
-        for j in range(i + 1):
-            sx += M[i, j] * x[j]
-            sy += M[i, j] * x[N + j]
-        Zx[i] = sx
-        Zy[i] = sy
+    _zmp(M, x, N, Zx, Zy)
     gmax = -np.inf
     for r in range(m):
         g = nrm[r, 0] * Zx[ks[r]] + nrm[r, 1] * Zy[ks[r]] - h[r]

@@ -40,88 +40,27 @@ import numpy as np
 from numba import njit, types
 
 from walkqp.solver.activeset import solve_active_set
-from walkqp.solver.compiled import F1, F1W, F2, I1, I1W, LAYOUT_F2, LAYOUT_I1, signatures
+from walkqp.solver.compiled import (
+    F1,
+    F1W,
+    F2,
+    I1,
+    I1W,
+    LAYOUT_F2,
+    LAYOUT_I1,
+    _assemble,
+    _axes_product,
+    _chol_solve,
+    _cholesky,
+    _zmp,
+    signatures,
+)
 from walkqp.solver.result import ActiveSetResult
 from walkqp.solver.sampled import SampledRows
 
 #: kernel return codes
 OPTIMAL, ITERATIONS, DEGENERATE, SINGULAR, INFEASIBLE_START, OUT_OF_RANGE = range(6)
 _CHUNK = 8  # iterations per kernel call when a time limit is checked
-
-
-@njit(cache=True, nogil=True, fastmath=True)
-def _assemble(B, R, Q, ks, nrm, W, kw, n_fixed, S, wx, wy, idx):  # noqa: ANN001, ANN202
-    """S = C P^-1 C' (lower triangle) of [A; G_W], with each row's axis weights and index."""
-    me = 2 * n_fixed
-    k = me + kw
-    for c in range(me):
-        j = c if c < n_fixed else c - n_fixed
-        wx[c] = 1.0 if c < n_fixed else 0.0
-        wy[c] = 1.0 - wx[c]
-        idx[c] = j
-    for i in range(kw):
-        r = W[i]
-        wx[me + i] = nrm[r, 0]
-        wy[me + i] = nrm[r, 1]
-        idx[me + i] = ks[r]
-    for c in range(k):
-        for e in range(c + 1):
-            w = wx[c] * wx[e] + wy[c] * wy[e]
-            if c >= me and e >= me:
-                v = Q[idx[c], idx[e]]
-            elif c >= me:
-                v = R[idx[c], idx[e]]
-            else:
-                v = B[idx[c], idx[e]]
-            S[c, e] = w * v
-    return k
-
-
-@njit(cache=True, nogil=True, fastmath=True)
-def _cholesky(S, k):  # noqa: ANN001, ANN202
-    """In-place lower Cholesky of S[:k, :k]; False when not positive definite (dposv's test)."""
-    for j in range(k):
-        s = S[j, j]
-        for p in range(j):
-            s -= S[j, p] * S[j, p]
-        if not s > 0.0:
-            return False
-        s = math.sqrt(s)
-        S[j, j] = s
-        for i in range(j + 1, k):
-            v = S[i, j]
-            for p in range(j):
-                v -= S[i, p] * S[j, p]
-            S[i, j] = v / s
-    return True
-
-
-@njit(cache=True, nogil=True, fastmath=True)
-def _chol_solve(S, k, v):  # noqa: ANN001, ANN202
-    """v <- S^-1 v with the factor of :func:`_cholesky`."""
-    for i in range(k):
-        a = v[i]
-        for p in range(i):
-            a -= S[i, p] * v[p]
-        v[i] = a / S[i, i]
-    for i in range(k - 1, -1, -1):
-        a = v[i]
-        for p in range(i + 1, k):
-            a -= S[p, i] * v[p]
-        v[i] = a / S[i, i]
-
-
-@njit(cache=True, nogil=True, fastmath=True)
-def _zmp(M, x, N, Zx, Zy):  # noqa: ANN001, ANN202
-    """Z = Pzu [x^x, x^y] (rows of the lower triangle)."""
-    for i in range(N):
-        sx = 0.0
-        sy = 0.0
-        for j in range(i + 1):
-            sx += M[i, j] * x[j]
-            sy += M[i, j] * x[N + j]
-        Zx[i] = sx
-        Zy[i] = sy
 
 
 @njit(cache=True, nogil=True, fastmath=True)
@@ -233,24 +172,10 @@ def _iterate(  # noqa: PLR0913
     wy2 = np.empty(kt)
     idx2 = np.empty(kt, np.int64)
     xn = np.empty(2 * N)
-    for i in range(N):
-        sx = 0.0
-        sy = 0.0
-        for j in range(N):
-            sx += B[i, j] * q[j]
-            sy += B[i, j] * q[N + j]
-        xn[i] = sx
-        xn[N + i] = sy
+    _axes_product(B, q, N, xn[:N], xn[N:])  # x_n = P^-1 q
     Znx = np.empty(N)  # Pzu x_n = (Pzu H1^-1) q, per axis
     Zny = np.empty(N)
-    for i in range(N):
-        sx = 0.0
-        sy = 0.0
-        for j in range(N):
-            sx += R[i, j] * q[j]
-            sy += R[i, j] * q[N + j]
-        Znx[i] = sx
-        Zny[i] = sy
+    _axes_product(R, q, N, Znx, Zny)
     xw = np.empty(2 * N)
     p = np.empty(2 * N)
     Zpx = np.empty(N)
