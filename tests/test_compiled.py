@@ -110,15 +110,18 @@ def test_fixes_leading_jerks(rollouts):
 @pytest.mark.parametrize("variant", ["floor", "oracle", "guess", "cold"])
 def test_compiled_and_python_variants_agree(rollouts, variant):
     """The adapter with the kernels and pair maps, and with neither (the Python reference):
-    same statuses, iterations, working sets, x."""
+    same statuses, iterations, working sets, x; and every outcome keeps its own arrays
+    (the guess's scratch buffers are reused from window to window, its answers are not)."""
     for name in SCENARIOS:
         ro = rollouts(name)
         a = make_adapter(variant, {"compiled": True})
         b = make_adapter(variant, {"compiled": False, "pair_maps": False})
         assert a.compiled and a.pair_maps and not b.compiled and not b.pair_maps
         pa = pb = prev_qp = None
+        kept = []
         for w in ro.windows:
             oa, ob = a.solve(w.qp, pa, prev_qp), b.solve(w.qp, pb, prev_qp)
+            kept.append((oa, ob, w.qp.index))
             where = f"{name} window {w.qp.index} ({variant})"
             assert (oa.status, oa.iterations, oa.active_set_changes) == (
                 ob.status,
@@ -128,6 +131,12 @@ def test_compiled_and_python_variants_agree(rollouts, variant):
             assert np.array_equal(np.sort(oa.working_set), np.sort(ob.working_set)), where
             assert np.allclose(oa.x, ob.x, rtol=0, atol=1e-10), where
             pa, pb, prev_qp = oa, ob, w.qp
+        for oa, ob, i in kept:  # after the whole run: nothing was overwritten
+            where = f"{name} window {i} ({variant}), at the end"
+            assert np.array_equal(np.sort(oa.working_set), np.sort(ob.working_set)), where
+            assert np.allclose(oa.z, ob.z, rtol=1e-8, atol=1e-9), where
+            if ob.y is not None:
+                assert np.allclose(oa.y, ob.y, rtol=1e-8, atol=1e-9), where
 
 
 def test_a_worker_gets_the_structure_with_shared_matrices(rollouts):

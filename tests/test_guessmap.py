@@ -173,3 +173,75 @@ def test_prepare_builder_builds_every_pair_the_rollout_meets(rollouts, name):
         assert prepare_pairs(qps) == len(qps) - 1 == guessmap.cache_size()
     finally:
         guessmap.clear_cache()
+
+
+def _compiled_rows(pack, ws, qp, scratch=None):
+    return compiled.guess_first(
+        np.ascontiguousarray(ws, dtype=np.intp), pack, qp.q, qp.h, qp.b,
+        qp.layout.n_fixed if qp.A is not None else 0, qp.structure, qp.precomputed,
+        scratch=scratch,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["nominal", "fast", "variable"])
+def test_the_merge_and_the_scan_give_the_same_guess(rollouts, name):
+    """Sorted working sets under a non-decreasing table take the one-pass merge; with the
+    header's monotonicity flags cleared the same tables take the mark-and-scan: same rows."""
+    ro = rollouts(name)
+    rng = np.random.default_rng(7)
+    merged = 0
+    for a, w in _pairs(ro)[::3]:
+        qp = w.qp
+        pm = pair_map(a.qp, qp, qp.geometry)
+        assert pm.kernel[compiled._GMONO_LO] == 1 and pm.kernel[compiled._GMONO_HI] == 1
+        scan = pm.kernel.copy()
+        scan[[compiled._GMONO_LO, compiled._GMONO_HI]] = 0
+        active = np.asarray(a.active, dtype=int)
+        for ws in [active, *_perturbed(rng, a.qp, active)]:
+            ws = np.unique(ws)  # sorted, unique: the merge's case
+            ref = guess_active_set(a.qp, ws, qp, qp.geometry).tolist()
+            assert _compiled_rows(pm.kernel, ws, qp)[5].tolist() == ref
+            assert _compiled_rows(scan, ws, qp)[5].tolist() == ref
+            merged += 1
+    assert merged > 100
+
+
+def test_a_decreasing_table_is_flagged_and_scanned():
+    lo = np.array([5, -1, 3, 4])  # row 0's image after row 2's: not non-decreasing
+    hi = np.array([0, 1, 2, 3])
+    none = np.zeros((5, 0), dtype=np.int64)
+    pack = compiled.pack_guess_tables(lo, hi, np.zeros(4), np.array([1, 6]), 6, none, none, [0])
+    assert pack[compiled._GMONO_LO] == 0 and pack[compiled._GMONO_HI] == 1
+    rows = np.empty(8, dtype=np.intp)
+    mark = np.empty(8)
+    # lo: images {5, 3, 4} of rows 0, 2, 3, plus base {1, 6} less the release 6
+    kw = compiled._guess_rows(np.array([0, 2, 3]), pack, rows, mark)
+    assert rows[:kw].tolist() == [1, 3, 4, 5]
+    assert compiled._guess_rows(np.array([0, 9]), pack, rows, mark) == -1  # out of range
+    with pytest.raises(ValueError, match="sorted and unique"):
+        compiled.pack_guess_tables(lo, hi, np.zeros(4), np.array([6, 1]), -1, none, none, [0])
+    with pytest.raises(ValueError, match="0 or 4 columns"):
+        compiled.pack_guess_tables(
+            lo, hi, np.zeros(4), np.array([1]), -1, np.zeros((5, 3)), none, [0]
+        )
+
+
+def test_the_scratch_buffers_are_not_handed_out(rollouts):
+    """With scratch, the guessed rows are a copy: the next call does not change them."""
+    ro = rollouts("fast")
+    pairs = _pairs(ro)
+    m = max(w.qp.n_ineq for _, w in pairs)
+    scratch = compiled.guess_scratch(m, ro.windows[0].qp.layout.n_fixed)
+    kept = []
+    for a, w in pairs[:40]:
+        pm = pair_map(a.qp, w.qp, w.qp.geometry)
+        out = _compiled_rows(pm.kernel, a.active, w.qp, scratch)
+        ref = _compiled_rows(pm.kernel, a.active, w.qp)
+        assert out[0] == ref[0] and out[5].tolist() == ref[5].tolist()
+        np.testing.assert_array_equal(out[1], ref[1])
+        assert not np.shares_memory(out[5], scratch[0])
+        kept.append((out[5], out[5].copy()))
+    for rows, copy in kept:
+        assert rows.tolist() == copy.tolist()
+    with pytest.raises(ValueError, match="scratch too small"):
+        _compiled_rows(pm.kernel, a.active, w.qp, compiled.guess_scratch(3, 0))

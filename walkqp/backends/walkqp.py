@@ -102,6 +102,8 @@ class HomegrownAdapter:
         self._fixed_ok: dict[int, tuple[np.ndarray, bool]] = {}
         #: the guess from per-pair tables (:mod:`walkqp.solver.guessmap`), else the rule loop
         self.pair_maps = bool(opts.pop("pair_maps", True))
+        #: the fused guess's buffers (:func:`walkqp.solver.compiled.guess_scratch`)
+        self._scratch = compiled.guess_scratch(0, 0)
 
     def _kernel_ok(self, qp: WindowQP) -> bool:
         """Whether the compiled kernel applies to ``qp``: structured rows, the block data,
@@ -133,14 +135,20 @@ class HomegrownAdapter:
         return self._optimal(qp, code, x, lam, z, obj, rows)
 
     @staticmethod
-    def _optimal(qp: WindowQP, code: int, x, lam, z, obj: float, rows: np.ndarray):  # noqa: ANN001
-        """The kernel's answer as an optimal :class:`ActiveSetResult`, or None."""
+    def _optimal(
+        qp: WindowQP, code: int, x, lam, z, obj: float, rows: np.ndarray, copy: bool = False
+    ):  # noqa: ANN001, E501
+        """The kernel's answer as an optimal :class:`ActiveSetResult`, or None.
+
+        ``copy``: ``lam`` is a scratch buffer, so y is copied out of it.
+        """
         if code != compiled.OPTIMAL:
             if code == compiled.OUT_OF_RANGE:
                 raise ValueError(f"working_set index out of range [0, {len(qp.h)})")
             return None
         p = 0 if qp.A is None else qp.A.shape[0]
-        return ActiveSetResult(x, lam[:p] if p else None, z, obj, "optimal", rows, 1, 0, 0)
+        y = (lam[:p].copy() if copy else lam[:p]) if p else None
+        return ActiveSetResult(x, y, z, obj, "optimal", rows, 1, 0, 0)
 
     def reset(self) -> None:
         self._oracle.clear()
@@ -230,18 +238,25 @@ class HomegrownAdapter:
             if prev_ws is not None and self.pair_maps
             else None
         )
+        fused = prev_ws is not None and pm is not None and kernel and pm.kernel is not None
+        if fused:
+            # buffers of the window's size, kept from window to window (sized before the clock)
+            n_fixed = self._n_fixed(qp)
+            scratch = self._scratch
+            if scratch[0].shape[0] < len(qp.h) or scratch[1].shape[0] < 2 * n_fixed + len(qp.h):
+                scratch = self._scratch = compiled.guess_scratch(len(qp.h), n_fixed)
         t0 = time.perf_counter_ns()
         res = None
         if prev_ws is not None:
-            if pm is not None and kernel and pm.kernel is not None:
+            if fused:
                 # the guess and its first subproblem in one compiled call
                 code, x, lam, z, obj, rows = compiled.guess_first(
-                    prev_ws, pm.kernel, qp.q, qp.h, qp.b, self._n_fixed(qp), qp.structure,
-                    qp.precomputed, feas_tol=self._feas_tol, dual_tol=self._dual_tol,
+                    prev_ws, pm.kernel, qp.q, qp.h, qp.b, n_fixed, qp.structure, qp.precomputed,
+                    feas_tol=self._feas_tol, dual_tol=self._dual_tol, scratch=scratch,
                 )  # fmt: skip
                 if code == compiled.OUT_OF_RANGE:
                     rows = guess_active_set(previous_qp, prev_ws, qp, geo)  # raises, as it says
-                res = self._optimal(qp, code, x, lam, z, obj, rows)
+                res = self._optimal(qp, code, x, lam, z, obj, rows, copy=True)
                 first_done = True
             else:
                 rows = (

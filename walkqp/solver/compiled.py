@@ -335,22 +335,169 @@ def _first_subproblem(
     )
 
 
+#: the packed guess tables (:func:`pack_guess_tables`): a header of this many int64 ...
+GUESS_HEADER = 8
+# ... at these positions: previous rows, base size, release, the two split maps'
+# columns, the two tables' monotonicity (the last is reserved)
+_GM, _GB, _GREL, _GC_LO, _GC_HI, _GMONO_LO, _GMONO_HI = range(7)
+
+
+def pack_guess_tables(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    last: np.ndarray,
+    base: np.ndarray,
+    release: int,
+    split_lo: np.ndarray,
+    split_hi: np.ndarray,
+    offsets: np.ndarray,
+) -> np.ndarray:
+    """The tables of one pair of layouts as the one int64 array :func:`guess_first` reads.
+
+    ``[header; lo; hi; last; base; split_lo; split_hi; offsets]``: per previous
+    row r (m of them) its image ``lo[r]`` / ``hi[r]`` (-1: none) and whether it
+    is on the last sample, the sorted state-free rows ``base``, the split maps
+    (5, 0) or (5, m) each, the new layout's row offsets.  The header
+    says whether each table is non-decreasing over the rows it maps (then the
+    images of a sorted working set come out sorted, and the guess is a merge
+    with ``base`` in O(|W| + |base|) instead of a scan of the m new rows).
+    One array, so the compiled call takes one argument for all of them.
+    """
+    lo, hi = (np.asarray(t, dtype=np.int64) for t in (lo, hi))
+    base = np.asarray(base, dtype=np.int64)
+    m = lo.shape[0]
+    c_lo, c_hi = split_lo.shape[1], split_hi.shape[1]
+    if c_lo not in (0, m) or c_hi not in (0, m):
+        raise ValueError(f"split maps need 0 or {m} columns, got {c_lo} and {c_hi}")
+    if base.size and np.any(np.diff(base) <= 0):
+        raise ValueError("base rows must be sorted and unique")
+
+    def monotone(t: np.ndarray) -> int:
+        v = t[t >= 0]
+        return int(v.size < 2 or bool(np.all(np.diff(v) >= 0)))
+
+    head = np.zeros(GUESS_HEADER, dtype=np.int64)
+    head[[_GM, _GB, _GREL, _GC_LO, _GC_HI, _GMONO_LO, _GMONO_HI]] = (
+        m, base.size, release, c_lo, c_hi, monotone(lo), monotone(hi)
+    )  # fmt: skip
+    parts = [head, lo, hi, np.asarray(last, dtype=np.int64), base]
+    parts += [
+        np.asarray(split_lo, dtype=np.int64).ravel(),
+        np.asarray(split_hi, dtype=np.int64).ravel(),
+    ]
+    parts.append(np.asarray(offsets, dtype=np.int64))
+    return np.ascontiguousarray(np.concatenate(parts))
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _guess_rows(prev_ws, pack, rows, mark):  # noqa: ANN001, ANN202
+    """The guess of :func:`guess_first` into ``rows``; returns its size (-1: a row out of range).
+
+    With n_K the rows of W on the previous window's last sample, each row r goes
+    to ``lo[r]`` (n_K <= 1) or ``hi[r]`` (n_K >= 2) when >= 0, the state-free
+    rows ``base`` are added and ``release`` (if >= 0) removed
+    (:class:`walkqp.solver.guessmap.PairMap`).  The split-interval rule
+    (:class:`walkqp.solver.guessmap.SplitMap` as rows: per previous row its
+    candidacy, new sample, sample, polygon-edge key and edge; no columns when it
+    cannot apply) adds, for a row of W and the last earlier row of W with the
+    same key on an adjacent sample whose new samples are more than one apart,
+    that edge's rows on the new samples in between.
+
+    A sorted W under a non-decreasing table, the split rule not applying, is
+    merged with ``base`` in one pass; otherwise the new rows are marked in
+    ``mark`` (float scratch of the new window's size) and scanned.
+    """
+    H = GUESS_HEADER
+    m, nb, release = pack[_GM], pack[_GB], pack[_GREL]
+    c_lo, c_hi = pack[_GC_LO], pack[_GC_HI]
+    last = pack[H + 2 * m : H + 3 * m]
+    nw = prev_ws.shape[0]
+    n_last = 0
+    ordered = True
+    for i in range(nw):
+        r = prev_ws[i]
+        if r < 0 or r >= m:
+            return -1
+        n_last += last[r]
+        if i and r <= prev_ws[i - 1]:
+            ordered = False
+    hi_side = n_last >= 2
+    table = pack[H + m : H + 2 * m] if hi_side else pack[H : H + m]
+    base = pack[H + 3 * m : H + 3 * m + nb]
+    c = c_hi if hi_side else c_lo
+    s0 = H + 3 * m + nb + (5 * c_lo if hi_side else 0)
+    sp = pack[s0 : s0 + 5 * c]
+    off = pack[H + 3 * m + nb + 5 * (c_lo + c_hi) :]
+    split = False
+    if c:
+        n_c = 0
+        for i in range(nw):
+            n_c += sp[prev_ws[i]]  # row 0 of the split map: candidacy
+        split = n_c >= 2
+    if ordered and not split and pack[_GMONO_HI if hi_side else _GMONO_LO]:
+        kw = 0
+        prev = -1
+        j = 0
+        for i in range(nw + 1):
+            s = table[prev_ws[i]] if i < nw else m + nb + 2**62  # past every row: flush base
+            if s < 0:
+                continue
+            while j < nb and base[j] <= s:
+                v = base[j]
+                j += 1
+                if v != release and v != prev:
+                    rows[kw] = v
+                    kw += 1
+                    prev = v
+            if i < nw and s != release and s != prev:
+                rows[kw] = s
+                kw += 1
+                prev = s
+        return kw
+    n_new = mark.shape[0]
+    for t in range(n_new):
+        mark[t] = 0.0
+    for i in range(nw):
+        s = table[prev_ws[i]]
+        if s >= 0:
+            mark[s] = 1.0
+    if split:
+        smp, ksp, key, edg = sp[c : 2 * c], sp[2 * c : 3 * c], sp[3 * c : 4 * c], sp[4 * c :]
+        for i in range(nw):
+            r = prev_ws[i]
+            kn = smp[r]
+            if kn < 0:
+                continue
+            # the last earlier row of W with this key and an image (the reference's runs)
+            for j in range(i - 1, -1, -1):
+                rj = prev_ws[j]
+                if smp[rj] >= 0 and key[rj] == key[r]:
+                    if abs(ksp[rj] - ksp[r]) == 1 and abs(smp[rj] - kn) > 1:
+                        for t in range(min(smp[rj], kn) + 1, max(smp[rj], kn)):
+                            mark[off[t] + edg[r]] = 1.0
+                    break
+    for i in range(nb):
+        mark[base[i]] = 1.0
+    if release >= 0:
+        mark[release] = 0.0
+    kw = 0
+    for t in range(n_new):
+        if mark[t] != 0.0:
+            rows[kw] = t
+            kw += 1
+    return kw
+
+
 @njit(
     signatures(
         types.Tuple((types.int64, types.float64, types.int64)),
-        I1, I2, I1, types.int64, I2, I2, I1, I1W, *_FIRST_ARGS[:9], types.int64,
-        types.float64, types.float64, F1W, F1W, F1W,
+        I1, I1, I1W, *_FIRST_ARGS[:9], types.int64, types.float64, types.float64, F1W, F1W, F1W,
     ),
     cache=True, nogil=True, fastmath=True,
 )  # fmt: skip
 def _guess_first(
     prev_ws,
-    tab,
-    base,
-    release,
-    split_lo,
-    split_hi,
-    off,
+    pack,
     rows,
     q,
     h,
@@ -368,63 +515,14 @@ def _guess_first(
     lam,
     z,
 ):  # noqa: ANN001, ANN202
-    """The guess from precomputed slide tables, then the first subproblem on it, in one call.
+    """The guess (:func:`_guess_rows`, into ``rows``), then the first subproblem on it, in one call.
 
-    ``rows`` (m,) receives the guess, sorted: with n_K the rows of the previous
-    working set on its last sample (``tab = [lo; hi; last]``), each row r goes to
-    ``lo[r]`` (n_K <= 1) or ``hi[r]`` (n_K >= 2) when >= 0, the state-free rows ``base`` are added and
-    ``release`` (if >= 0) removed (:class:`walkqp.solver.guessmap.PairMap`).
-    The split-interval rule (:class:`walkqp.solver.guessmap.SplitMap` as rows:
-    per previous row its candidacy, new sample, sample, polygon-edge key and
-    edge; no columns when it cannot apply; ``off`` the new window's row
-    offsets) adds,
-    for a row of W and the last earlier row of W with the same key on an
-    adjacent sample whose new samples are more than one apart, that edge's rows
-    on the new samples in between.  Returns (code, objective, number of
-    guessed rows).
+    ``z`` is the guess's scratch before the subproblem writes it.  Returns
+    (code, objective, number of guessed rows).
     """
-    m = ks.shape[0]
-    n_last = 0
-    for i in range(prev_ws.shape[0]):
-        if prev_ws[i] < 0 or prev_ws[i] >= tab.shape[1]:
-            return OUT_OF_RANGE, 0.0, 0
-        n_last += tab[2, prev_ws[i]]
-    table = tab[0] if n_last < 2 else tab[1]
-    mark = np.zeros(m, np.bool_)
-    nw = prev_ws.shape[0]
-    for i in range(nw):
-        s = table[prev_ws[i]]
-        if s >= 0:
-            mark[s] = True
-    sp = split_lo if n_last < 2 else split_hi
-    if sp.shape[1]:
-        cand, smp, ksp, key, edg = sp[0], sp[1], sp[2], sp[3], sp[4]
-        n_c = 0
-        for i in range(nw):
-            n_c += cand[prev_ws[i]]
-        if n_c >= 2:
-            for i in range(nw):
-                r = prev_ws[i]
-                kn = smp[r]
-                if kn < 0:
-                    continue
-                # the last earlier row of W with this key and an image (the reference's runs)
-                for j in range(i - 1, -1, -1):
-                    rj = prev_ws[j]
-                    if smp[rj] >= 0 and key[rj] == key[r]:
-                        if abs(ksp[rj] - ksp[r]) == 1 and abs(smp[rj] - kn) > 1:
-                            for t in range(min(smp[rj], kn) + 1, max(smp[rj], kn)):
-                                mark[off[t] + edg[r]] = True
-                        break
-    for i in range(base.shape[0]):
-        mark[base[i]] = True
-    if release >= 0:
-        mark[release] = False
-    kw = 0
-    for i in range(m):
-        if mark[i]:
-            rows[kw] = i
-            kw += 1
+    kw = _guess_rows(prev_ws, pack, rows, z)
+    if kw < 0:
+        return OUT_OF_RANGE, 0.0, 0
     code, obj = _first_core(
         q, h, b, B, R, Q, M, ks, nrm, rows[:kw], n_fixed, feas_tol, dual_tol, True, x, lam, z
     )
@@ -506,7 +604,7 @@ def fixes_leading_jerks(A: np.ndarray, n_fixed: int) -> bool:
 
 def guess_first(
     prev_ws: np.ndarray,
-    tables: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int],
+    pack: np.ndarray,
     q: np.ndarray,
     h: np.ndarray,
     b: np.ndarray | None,
@@ -516,28 +614,39 @@ def guess_first(
     *,
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
+    scratch: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """The guess of III-C from its precomputed tables, then :func:`first_subproblem` on it.
 
-    ``tables`` = a :class:`walkqp.solver.guessmap.PairMap`'s ``kernel``
-    (``[lo; hi; last]``, base, release, the two split maps, the new row
-    offsets); the guess is the
-    map's :meth:`~walkqp.solver.guessmap.PairMap.guess` of ``prev_ws``.
+    ``pack`` = a :class:`walkqp.solver.guessmap.PairMap`'s ``kernel`` (the
+    tables as :func:`pack_guess_tables` lays them out); the guess is the map's
+    :meth:`~walkqp.solver.guessmap.PairMap.guess` of ``prev_ws``.  ``scratch``
+    = :func:`guess_scratch` buffers that a caller solving window after window
+    keeps (the guess and the multipliers go there, not to new arrays of the
+    window's full size; the guessed rows come back as a copy, ``lam`` as a view
+    of the scratch that the next call overwrites).
 
     Returns (code, x, lam, z, objective, guessed rows); lam = [y; z_W] in its
     first ``2 n_fixed + len(rows)`` entries.
     """
-    tab, base, release, split_lo, split_hi, off = tables
-    N = data.Hinv_block.shape[0]
-    m = structure.row_sample.shape[0]
-    rows = np.empty(m, dtype=np.intp)
-    x = np.empty(2 * N)
-    lam = np.empty(2 * n_fixed + m)
+    m = h.shape[0]
+    if scratch is None:
+        rows, lam = guess_scratch(m, n_fixed)
+    else:
+        rows, lam = scratch
+        if rows.shape[0] < m or lam.shape[0] < 2 * n_fixed + m:
+            raise ValueError(f"scratch too small for {m} rows and {n_fixed} fixed jerks")
+    x = np.empty(q.shape[0])
     z = np.empty(m)
     code, obj, kw = _guess_first(
-        prev_ws, tab, base, release, split_lo, split_hi, off, rows, q, h,
-        _EMPTY if b is None else b, data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu,
-        structure.Pzu, structure.row_sample, structure.normals, n_fixed, feas_tol, dual_tol,
-        x, lam, z,
+        prev_ws, pack, rows, q, h, _EMPTY if b is None else b, data.Hinv_block, data.Pzu_Hinv,
+        data.Pzu_Hinv_Pzu, structure.Pzu, structure.row_sample, structure.normals, n_fixed,
+        feas_tol, dual_tol, x, lam, z,
     )  # fmt: skip
-    return code, x, lam, z, obj, rows[:kw]
+    return code, x, lam, z, obj, (rows[:kw] if scratch is None else rows[:kw].copy())
+
+
+def guess_scratch(m: int, n_fixed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Buffers for :func:`guess_first` on windows of up to ``m`` rows: (rows (m,) intp,
+    lam (2 n_fixed + m,))."""
+    return np.empty(m, dtype=np.intp), np.empty(2 * n_fixed + m)

@@ -65,6 +65,7 @@ from walkqp.mpc.gait import GeometryTable
 from walkqp.mpc.qp import WindowLayout, WindowQP
 from walkqp.mpc.sampling import SamplingError
 from walkqp.mpc.window import WindowBuilder
+from walkqp.solver import compiled
 from walkqp.solver.hotstart import _TOL_T, _closest_edge, _edge_towards, _lateral
 
 __all__ = [
@@ -157,9 +158,9 @@ class PairMap:
     split_lo, split_hi : the split-interval data for ``n_K <= 1`` and
         ``n_K >= 2``, or None when the rule cannot apply to any W.
     kernel : what the compiled guess (:func:`walkqp.solver.compiled.guess_first`)
-        reads: ``[lo; hi; last]`` (3, m) int64, ``base`` sorted, ``release``, the
-        two split maps as (5, m) int64 (0 columns: no split rule) and the new
-        layout's row offsets.
+        reads: all of the above in one int64 array
+        (:func:`walkqp.solver.compiled.pack_guess_tables`; the split maps as
+        (5, m), 0 columns when there is no split rule).
     """
 
     prev: WindowLayout
@@ -173,7 +174,7 @@ class PairMap:
     release: int
     split_lo: SplitMap | None
     split_hi: SplitMap | None
-    kernel: tuple | None = None
+    kernel: np.ndarray | None = None
 
     def guess(self, working_set: np.ndarray | Iterable[int]) -> np.ndarray:
         """G(W): sorted unique row indices of the new window (intp)."""
@@ -446,14 +447,16 @@ def build_pair_map(pl: WindowLayout, nl: WindowLayout, geo: GeometryTable, t_new
         release=release,
         split_lo=split_lo,
         split_hi=split_hi,
-        kernel=(
-            np.ascontiguousarray(np.stack([lo, hi, on_last]), dtype=np.int64),
+        kernel=compiled.pack_guess_tables(
+            lo,
+            hi,
+            on_last,
             np.array(sorted(base), dtype=np.int64),
             int(release),
             _split_arrays(split_lo),
             _split_arrays(split_hi),
-            np.array(nl.row_offsets, dtype=np.int64),  # a writable copy (the layout is frozen)
-        ),
+            nl.row_offsets,
+        ),  # fmt: skip
     )
 
 
