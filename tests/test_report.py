@@ -192,7 +192,11 @@ def test_claims_equal_values_recomputed_from_the_csv(run: Path) -> None:
 
     g = entry(nom_win, "walkqp", "guess")
     g = g["active_set_changes"]  # every window counts: the runner primes the first one
-    assert measured("zero active-set changes") == pytest.approx(100 * (g == 0).mean())
+    assert measured("zero active-set changes with the guess (%, nominal)") == pytest.approx(
+        100 * (g == 0).mean()
+    )
+    vg = entry(var_win, "walkqp", "guess")["active_set_changes"]
+    assert len(vg) and measured("(%, variable)") == pytest.approx(100 * (vg == 0).mean())
     assert measured("Most active-set changes") == g.max() == 2
     cold = entry(nom_win, "walkqp", "cold").merge(
         nom_ref[["window", "n_active"]], on="window", suffixes=("", "_ref")

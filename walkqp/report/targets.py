@@ -17,6 +17,7 @@ Targets (the control-step issue):
 - the dense window build <= 0.25 x the fastest native hot solve (nominal);
 - walkqp guess <= 1.2 x oracle (every scenario); oracle <= 1.5 x floor (nominal);
 - worst case: walkqp guess p99 <= the fastest other backend's hot median (every scenario);
+- variable sampling: the guess needs zero active-set changes in >= 95 % of windows (variable);
 - and the previous round's: guess <= 0.2 x the fastest qpsolvers entry, < 1 x the fastest
   factorized native dense solver (nominal).
 """
@@ -30,7 +31,7 @@ import pandas as pd
 
 from walkqp.backends import QPSOLVERS_BACKENDS
 from walkqp.report.spread import NOT_COMPUTED, Ratio, fastest, ratio
-from walkqp.report.tables import BUILTIN, HIGH, load_tables
+from walkqp.report.tables import BUILTIN, HIGH, entry_rows, load_tables
 from walkqp.report.verdicts import _check, _Claim
 
 CONSTANT = ("nominal", "perturbed", "fast")
@@ -110,6 +111,8 @@ def speed_targets(out_dir: str | Path) -> list[_Claim]:
                 lambda m: m <= 1.0,
             )
         )
+        if name == "variable":
+            out.append(_zero_change_claim(w, name))
         if name != "nominal":
             continue
         if hot and "window_build_s" in w:
@@ -147,6 +150,29 @@ def speed_targets(out_dir: str | Path) -> list[_Claim]:
             )
         )
     return out
+
+
+def _zero_change_claim(w: pd.DataFrame, name: str) -> _Claim:
+    """The share of windows the guess solves with no active-set change (a count: no spread)."""
+    c = _Claim(
+        f"Windows with zero active-set changes with the guess (%, {name})", ">= 95 (project target)"
+    )
+    rows = entry_rows(w, "walkqp", "guess")
+    ch = (
+        pd.to_numeric(rows["active_set_changes"], errors="coerce").dropna()
+        if rows is not None
+        else pd.Series(dtype=float)
+    )
+    if len(ch):
+        c.measured = float(100.0 * (ch == 0).mean())
+        c.source = (
+            f"{name}/windows.csv: active_set_changes of walkqp/guess/{HIGH}, {len(ch)} rows "
+            f"(every round), share equal to 0 ({int((ch != 0).sum())} rows with changes)"
+        )
+    else:
+        c.source = f"not computed: walkqp/guess has no active_set_changes in {name}/windows.csv"
+    _check(c, lambda m: m >= 95.0)
+    return c
 
 
 def _build_claim(w: pd.DataFrame, hot: str) -> _Claim:
