@@ -238,6 +238,8 @@ def test_window_with_structure_pickles_and_keeps_its_matrices(rollouts):
 
 
 def test_isolated_worker_gets_the_dense_window_and_a_light_structure(rollouts):
+    import dataclasses
+
     from walkqp.backends import isolation, make_adapter
     from walkqp.backends.isolation import IsolatedAdapter
 
@@ -251,13 +253,27 @@ def test_isolated_worker_gets_the_dense_window_and_a_light_structure(rollouts):
     assert sent.structure is not None and sent.structure.Pzu is None and sent.structure.Pzs is None
     assert np.array_equal(sent.structure.row_sample, st.row_sample)
     assert np.array_equal(sent.structure.normals, st.normals)
-    assert np.array_equal(sent.G, wins[0].G) and np.array_equal(sent.h, wins[0].h)
+    assert np.array_equal(sent.h, wins[0].h)
+    # nor does G, the structure's product, which the worker rebuilds (the same floats)
+    assert isinstance(sent.__dict__["G"], str) and isolation.g_from_structure(wins[0], st)
+    assert np.array_equal(st.dense_G(), wins[0].G)
+    # a window whose G is not the structure's (edited by hand) sends its own G
+    edited = dataclasses.replace(wins[1], G=wins[1].G * 1.5, h=wins[1].h * 1.5)
+    assert not isolation.g_from_structure(edited, edited.structure)
+    enc = isolation._Worker.encode(
+        type("W", (), {"sent_windows": [], "sent_pre": None, "next_token": 0})(), edited
+    )
+    assert np.array_equal(enc[2].G, edited.G)
     local = make_adapter("quadprog", "cold")
     with IsolatedAdapter("quadprog", "cold", time_limit=5.0) as ad:
-        for qp in wins:
+        for qp in [*wins, edited]:
             out = ad.solve(qp, None, None)
             assert out.found
             np.testing.assert_allclose(out.x, local.solve(qp, None, None).x, atol=1e-12)
+    # every built-in window's G is its structure's product, bit for bit
+    for name in ("nominal", "variable", "fast"):
+        for w in rollouts(name).windows:
+            assert isolation.g_from_structure(w.qp, w.qp.structure), (name, w.qp.index)
 
 
 def test_lazy_G_is_built_on_first_read_and_travels_built(rollouts):

@@ -67,9 +67,12 @@ import traceback
 import weakref
 from typing import Any
 
+import numpy as np
+
 from walkqp.backends.contract import SolveOutcome
 from walkqp.backends.harness import solve_repeats
 from walkqp.backends.registry import make_adapter
+from walkqp.mpc.lazy import Deferred
 from walkqp.mpc.qp import WindowQP
 
 __all__ = ["IsolatedAdapter", "DEFAULT_TIME_LIMIT", "default_start_method"]
@@ -185,7 +188,10 @@ def _worker_main(
             extra: dict[str, Any] = {"P": pre.H} if p_from_pre else {}
             st = qp.structure
             if st is not None and st.Pzu is None:
-                extra["structure"] = dataclasses.replace(st, Pzu=pre.pred.Pzu, Pzs=pre.pred.Pzs)
+                st = dataclasses.replace(st, Pzu=pre.pred.Pzu, Pzs=pre.pred.Pzs)
+                extra["structure"] = st
+                if isinstance(qp.__dict__.get("G"), str):  # _G_FROM_STRUCTURE
+                    extra["G"] = st.dense_G()  # before any clock: the adapters read a built G
             qp = dataclasses.replace(qp, precomputed=pre, **extra)
         windows[token] = qp
         for old in sorted(windows)[:-_WINDOW_CACHE]:
@@ -229,6 +235,38 @@ def _worker_main(
 # --------------------------------------------------------------------------
 # Parent side
 # --------------------------------------------------------------------------
+
+#: what a window sent to a worker holds for G when the worker rebuilds it from the structure
+_G_FROM_STRUCTURE = "from structure"
+_G_CHECKED: dict[int, tuple[WindowQP, bool]] = {}
+
+
+def g_from_structure(qp: WindowQP, st: Any) -> bool:
+    """Whether ``qp.G`` is exactly ``st.dense_G()`` (the same floats), so that it need not travel.
+
+    A window's builder makes G from its structure (``dense_rows``, or the row
+    table's gather of the same products), but a hand-made or edited window may
+    not: the arrays are compared, once per window (a lazy G is built for the
+    comparison only, the window's own stays unbuilt).
+    """
+    hit = _G_CHECKED.get(id(qp))
+    if hit is not None and hit[0] is qp:
+        return hit[1]
+    raw = qp.__dict__.get("G")
+    G = raw() if isinstance(raw, Deferred) else raw
+    try:
+        ref = st.dense_G()
+        ok = bool(
+            isinstance(G, np.ndarray) and G.shape == ref.shape and G.dtype == ref.dtype
+            and np.array_equal(G, ref)
+        )  # fmt: skip
+    except Exception:  # noqa: BLE001 - a structure that cannot rebuild G: send G
+        ok = False
+    if len(_G_CHECKED) >= 16:
+        _G_CHECKED.clear()
+    _G_CHECKED[id(qp)] = (qp, ok)
+    return ok
+
 
 _ERROR_TYPES: dict[str, type[BaseException]] = {
     "KeyError": KeyError,
@@ -279,7 +317,10 @@ class _Worker:
         Hessian (the builder shares one P per sampling sequence), which the
         worker restores from it.  The row structure (``qp.structure``, what the
         structured home-grown solver reads) is sent without its Pzu and Pzs
-        when they are the sampling data's, and restored from it likewise.
+        when they are the sampling data's, and restored from it likewise; the
+        dense G then stays behind too when it is the structure's product
+        (:func:`g_from_structure`), and the worker rebuilds it on receipt,
+        before any clock starts.
         """
         if qp is None:
             return None
@@ -297,6 +338,10 @@ class _Worker:
             pred = getattr(pre, "pred", None)
             if pred is not None and st.Pzu is pred.Pzu and st.Pzs is pred.Pzs:
                 changes["structure"] = dataclasses.replace(st, Pzu=None, Pzs=None)
+                if g_from_structure(qp, st):
+                    # nor does the dense G (m x 2N, 400 kB on nominal: 260 us to pickle,
+                    # 230 us to unpickle, several pipe buffers): the worker rebuilds it
+                    changes["G"] = _G_FROM_STRUCTURE
         if pre is not None:
             if self.sent_pre is not pre:
                 self.sent_pre = pre

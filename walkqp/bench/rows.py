@@ -100,8 +100,8 @@ SHGEOM_SHIFT_S = 1e-5
 
 
 def _median(values: list[float]) -> float:
-    vals = [v for v in values if math.isfinite(v)]
-    return float(np.median(vals)) if vals else math.nan
+    # the same value as np.median of the finite values, without its ~80 us of overhead a call
+    return median_finite(values)
 
 
 def make_row(
