@@ -76,10 +76,7 @@ def test_guess_rows_equals_guess_active_set_on_every_window(rollouts, name):
             assert got.dtype == np.intp and ref.dtype == np.intp
             assert got.tolist() == ref.tolist(), (name, qp.index, ws.tolist())
             # the compiled guess (walkqp.solver.compiled.guess_first) reads the same tables
-            rows = compiled.guess_first(
-                np.ascontiguousarray(ws, dtype=np.intp), pm.kernel, qp.q, qp.h, qp.b,
-                qp.layout.n_fixed if qp.A is not None else 0, qp.structure, qp.precomputed,
-            )[5]  # fmt: skip
+            rows = _compiled_rows(pm.kernel, ws, qp)[5]
             assert rows.tolist() == ref.tolist(), ("compiled", name, qp.index, ws.tolist())
             seen["cases"] += 1
             n_last = int(

@@ -137,7 +137,7 @@ class HomegrownAdapter:
     @staticmethod
     def _optimal(
         qp: WindowQP, code: int, x, lam, z, obj: float, rows: np.ndarray, copy: bool = False
-    ):  # noqa: ANN001, E501
+    ):  # noqa: ANN001
         """The kernel's answer as an optimal :class:`ActiveSetResult`, or None.
 
         ``copy``: ``lam`` is a scratch buffer, so y is copied out of it.

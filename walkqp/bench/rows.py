@@ -99,11 +99,6 @@ SHGEOM_SHIFT_S = 1e-5
 # ------------------------------------------------------------------ rows
 
 
-def _median(values: list[float]) -> float:
-    # the same value as np.median of the finite values, without its ~80 us of overhead a call
-    return median_finite(values)
-
-
 def make_row(
     sc_name: str,
     qp: WindowQP,
@@ -141,7 +136,7 @@ def make_row(
     reason = "; ".join(r for r in (out.reason, note) if r)
     times = [o.solve_s for o in outs]
     status, success = out.status, bool(m.success) if m is not None else False
-    t_med = _median(times)
+    t_med = median_finite(times)
     h_med = median_finite([getattr(o, "harness_s", math.nan) for o in outs])
     t_lim = median_finite([limit_time(o) for o in outs])
     flag = time_flag(
@@ -169,8 +164,8 @@ def make_row(
         "success": success,
         "time_median_s": t_med,
         "time_min_s": float(np.nanmin(times)) if any(math.isfinite(t) for t in times) else math.nan,
-        "wall_s": _median([o.wall_s for o in outs]),
-        "build_s": _median([o.build_s for o in outs if o.build_s is not None])
+        "wall_s": median_finite([o.wall_s for o in outs]),
+        "build_s": median_finite([o.build_s for o in outs if o.build_s is not None])
         if any(o.build_s is not None for o in outs)
         else math.nan,
         "iterations": out.iterations if out.iterations is not None else math.nan,
