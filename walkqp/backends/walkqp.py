@@ -32,7 +32,11 @@ applied to the working set inside it, in the same compiled call as the first
 subproblem.
 The timed region covers what an on-line controller would run: the guess, the
 first subproblem on it and, only when that is not already optimal, the
-feasible point and the rest of the primal method.  The first step from any
+feasible point and the rest of the primal method.  When the subproblem's
+solution x_W is feasible and only a multiplier is negative, x_W is the
+feasible point: every guessed row is active there, as III-D asks of U0, and
+the method goes on from it (:func:`walkqp.solver.equality.first_iteration`);
+eq. (14) builds U0 only when x_W violates a row.  The first step from any
 feasible point on the guessed rows goes to the same subproblem solution, so
 when that solution is optimal (feasible, multipliers >= 0) the point would
 change nothing and is not built (:func:`walkqp.solver.equality.solve_working_set`).
@@ -55,14 +59,15 @@ from walkqp.mpc.qp import WindowQP
 from walkqp.solver import (
     compiled,
     feasible,
+    first_iteration,
     guessmap,
     solve_active_set,
     solve_equality,
-    solve_working_set,
     structured,
 )
 from walkqp.solver.hotstart import feasible_point, guess_active_set
 from walkqp.solver.result import ActiveSetResult
+from walkqp.solver.resume import resume, resume_scratch
 from walkqp.solver.sampled import SampledRows
 
 VARIANTS = ("cold", "guess", "oracle", "floor")
@@ -104,6 +109,9 @@ class HomegrownAdapter:
         self.pair_maps = bool(opts.pop("pair_maps", True))
         #: the fused guess's buffers (:func:`walkqp.solver.compiled.guess_scratch`)
         self._scratch = compiled.guess_scratch(0, 0)
+        #: the resumed method's (:func:`walkqp.solver.resume.resume_scratch`), and their sizes
+        self._resume_dims: tuple[int, int, int] | None = None
+        self._resume_scratch: tuple[np.ndarray, ...] | None = None
 
     def _kernel_ok(self, qp: WindowQP) -> bool:
         """Whether the compiled kernel applies to ``qp``: structured rows, the block data,
@@ -125,14 +133,17 @@ class HomegrownAdapter:
     def _n_fixed(qp: WindowQP) -> int:
         return qp.layout.n_fixed if qp.A is not None else 0
 
-    def _first(self, qp: WindowQP, rows: np.ndarray, check: bool) -> ActiveSetResult | None:
-        """The first subproblem on ``rows``, compiled: an optimal result or None (as
-        :func:`solve_working_set`); with ``check=False`` the bare equality solve (None if singular)."""
+    def _first(
+        self, qp: WindowQP, rows: np.ndarray, check: bool
+    ) -> tuple[ActiveSetResult | None, np.ndarray | None]:
+        """The first subproblem on ``rows``, compiled, as :func:`first_iteration`: an optimal
+        result or None, and x_W when it is a feasible start on ``rows`` (only a multiplier
+        negative); with ``check=False`` the bare equality solve (None if singular)."""
         code, x, lam, z, obj = compiled.first_subproblem(
             qp.q, qp.h, qp.b, self._n_fixed(qp), qp.structure, qp.precomputed, rows,
             feas_tol=self._feas_tol, dual_tol=self._dual_tol, check=check,
         )  # fmt: skip
-        return self._optimal(qp, code, x, lam, z, obj, rows)
+        return self._optimal(qp, code, x, lam, z, obj, rows), _start(code, x)
 
     @staticmethod
     def _optimal(
@@ -184,7 +195,7 @@ class HomegrownAdapter:
         kernel = self._kernel_ok(qp)
         t0 = time.perf_counter_ns()
         if kernel:
-            res = self._first(qp, act, check=False)
+            res = self._first(qp, act, check=False)[0]
             sol = None if res is None else (res.x, None, None)
         else:
             sol = solve_equality(qp.q, self._constraints(qp), qp.h, qp.A, qp.b, act, Hinv)
@@ -228,6 +239,7 @@ class HomegrownAdapter:
         ):
             prev_ws = np.ascontiguousarray(previous.working_set, dtype=np.intp)
         note = ""
+        start = None  # x_W of the first subproblem, when it is a feasible start on the guess
         kernel = self._kernel_ok(qp)
         # the guess's tables depend on the two layouts only: a controller on a
         # predefined plan precomputes them (III-C) and indexes them by its window
@@ -245,6 +257,12 @@ class HomegrownAdapter:
             scratch = self._scratch
             if scratch[0].shape[0] < len(qp.h) or scratch[1].shape[0] < 2 * n_fixed + len(qp.h):
                 scratch = self._scratch = compiled.guess_scratch(len(qp.h), n_fixed)
+        resumable = kernel and structured.supports(qp.precomputed)
+        if resumable:
+            # the resumed method's work arrays, of this window's sizes (sized before the clock)
+            dims = (qp.precomputed.Hinv_block.shape[0], len(qp.h), self._n_fixed(qp))
+            if self._resume_dims != dims:
+                self._resume_dims, self._resume_scratch = dims, resume_scratch(*dims)
         t0 = time.perf_counter_ns()
         res = None
         if prev_ws is not None:
@@ -257,6 +275,8 @@ class HomegrownAdapter:
                 if code == compiled.OUT_OF_RANGE:
                     rows = guess_active_set(previous_qp, prev_ws, qp, geo)  # raises, as it says
                 res = self._optimal(qp, code, x, lam, z, obj, rows, copy=True)
+                if res is None and code == compiled.NEGATIVE:
+                    start = x
                 first_done = True
             else:
                 rows = (
@@ -271,22 +291,45 @@ class HomegrownAdapter:
             rows, first_done = np.zeros(0, dtype=np.intp), False
         kept = rows
         # the first subproblem on the guess: when it is optimal the feasible point
-        # (III-D) would change nothing (see :func:`solve_working_set`) and is not built
+        # (III-D) would change nothing (see :func:`first_iteration`) and is not built
         G = None
         if first_done:
             pass
         elif kernel:
-            res = self._first(qp, rows, check=True)
+            res, start = self._first(qp, rows, check=True)
         else:
             G = self._constraints(qp)
-            res = solve_working_set(
+            res, start = first_iteration(
                 qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=_hess_inv(qp),
                 feas_tol=self._feas_tol, dual_tol=self._dual_tol,
             )  # fmt: skip
         if res is None:
-            fp = feasible.feasible_point(qp, rows, geo) if kernel else None
-            x0, kept = feasible_point(qp, rows, geo) if fp is None else fp
-            res = self._run(qp, x0, kept, G)
+            # U0 on the guess: x_W when it is feasible with every guessed row active
+            # (III-D asks no more of U0; the method's next step drops a row), else eq.
+            # (14); with the kernel, U0 and the method in one compiled call
+            done = (
+                resume(
+                    qp,
+                    rows,
+                    geo,
+                    start,
+                    max_iter=self.max_iter,
+                    time_limit=self.time_limit,
+                    scratch=self._resume_scratch,
+                    **self.options,
+                )  # fmt: skip
+                if resumable
+                else None
+            )
+            if done is not None:
+                res, kept = done
+            else:
+                if start is not None:
+                    x0, kept = start, rows
+                else:
+                    fp = feasible.feasible_point(qp, rows, geo) if kernel else None
+                    x0, kept = feasible_point(qp, rows, geo) if fp is None else fp
+                res = self._run(qp, x0, kept, G)
         if res.status == "infeasible_start" and len(kept):
             note = "fallback: the guessed initial point was infeasible, cold start"
             x0, kept = feasible_point(qp, np.zeros(0, dtype=np.intp), geo)
@@ -336,6 +379,11 @@ class HomegrownAdapter:
 
     def commit(self, qp: WindowQP, outcome: SolveOutcome) -> None:
         """Nothing to keep: the guess reads the previous outcome's working set."""
+
+
+def _start(code: int, x: np.ndarray) -> np.ndarray | None:
+    """x_W as a start when the kernel's only objection was a negative multiplier."""
+    return x if code == compiled.NEGATIVE else None
 
 
 def _hess_inv(qp: WindowQP) -> np.ndarray:

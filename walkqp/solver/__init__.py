@@ -27,7 +27,7 @@ layout of :mod:`walkqp.mpc`.
 """
 
 from walkqp.solver.activeset import solve_active_set
-from walkqp.solver.equality import solve_equality, solve_working_set
+from walkqp.solver.equality import first_iteration, solve_equality, solve_working_set
 from walkqp.solver.frontend import solve_qp
 from walkqp.solver.kkt import kkt_residuals
 from walkqp.solver.phase1 import find_feasible_point
@@ -37,6 +37,7 @@ __all__ = [
     "STATUSES",
     "ActiveSetResult",
     "find_feasible_point",
+    "first_iteration",
     "kkt_residuals",
     "solve_active_set",
     "solve_equality",

@@ -7,7 +7,9 @@ non-negative multipliers it is the optimum (one iteration, no change).  Its
 equality solve, :func:`solve_equality`, uses a precomputed P^{-1} through the
 Schur complement ``S = C P^{-1} C'`` (Cholesky, LAPACK ``dposv``).  A right
 guess thus costs one equality solve, one product with G and a sign test; a
-wrong one (None) falls back to :func:`solve_active_set` from a feasible x0.
+wrong one falls back to :func:`solve_active_set` from a feasible x0: from x_W
+itself when only a multiplier is negative (:func:`first_iteration`), else from
+the point of eq. (14).
 """
 
 from __future__ import annotations
@@ -102,6 +104,28 @@ def solve_working_set(
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
 ) -> ActiveSetResult | None:
+    """The optimum if ``working_set`` is the optimal active set, else None.
+
+    :func:`first_iteration` without its feasible start (see there).
+    """
+    return first_iteration(
+        q, G, h, A, b, working_set=working_set, hess_inv=hess_inv, feas_tol=feas_tol,
+        dual_tol=dual_tol,
+    )[0]  # fmt: skip
+
+
+def first_iteration(
+    q: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    A: np.ndarray | None = None,
+    b: np.ndarray | None = None,
+    *,
+    working_set: Any,
+    hess_inv: np.ndarray,
+    feas_tol: float = 1e-9,
+    dual_tol: float = 1e-10,
+) -> tuple[ActiveSetResult | None, np.ndarray | None]:
     r"""The optimum of the QP if ``working_set`` is its optimal active set, else None.
 
     The first iteration of the primal active-set method from any feasible x0
@@ -123,6 +147,14 @@ def solve_working_set(
     minimiser.  This is how a right guess (Section III-C) finishes without
     the feasible point of III-D, which only the following iterations need.
 
+    When only the multipliers fail (x_W feasible, the rows of W and the
+    equalities hold, some lambda_i < 0), x_W is itself a point as III-D asks
+    for: feasible, with every guessed row active.  It is returned as the
+    start, and the method goes on from (x_W, W), where its next step is the
+    removal of the most negative multiplier's row: the point of eq. (14),
+    which the same first step would only lead back to x_W from, is not
+    needed.
+
     Parameters
     ----------
     q, G, h, A, b :
@@ -138,8 +170,10 @@ def solve_working_set(
 
     Returns
     -------
-    ActiveSetResult with status ``"optimal"``, or None when W is not the
-    optimal active set (or the test could not be made reliably).
+    (result, start): result an ActiveSetResult with status ``"optimal"``, or
+    None when W is not the optimal active set (or the test could not be made
+    reliably); start is x_W when it is a feasible point on W whose only
+    failure is a negative multiplier, else None.
     """
     m = G.shape[0]
     W = np.asarray(working_set, dtype=np.intp)
@@ -150,27 +184,27 @@ def solve_working_set(
         raise ValueError(f"working_set index out of range [0, {m})")
     me = 0 if A is None else A.shape[0]
     if me + len(wl) > q.shape[0]:
-        return None  # more rows than variables: dependent
+        return None, None  # more rows than variables: dependent
     sol = solve_equality(q, G, h, A, b, W, hess_inv)
     if sol is None:
-        return None
+        return None, None
     x, lam, d = sol
     if m:
         g = G.dot(x)
         g -= h
         # argmax is the cheap reduction here (a NaN is its own first maximum)
         if not g[g.argmax()] <= feas_tol:
-            return None  # x_W infeasible (or not finite): a row blocks the first step
+            return None, None  # x_W infeasible (or not finite): a row blocks the first step
         if wl and not min(g.take(W).tolist()) >= -feas_tol:
-            return None  # a working row does not hold: inaccurate solve
+            return None, None  # a working row does not hold: inaccurate solve
     elif not math.isfinite(float(x.sum())):
-        return None
+        return None, None
     if me and not float(np.abs(A.dot(x) - b).max()) <= feas_tol * max(1.0, float(np.abs(b).max())):
-        return None
+        return None, None
     ll = lam.tolist()
     worst = -min(ll[me:]) if wl else 0.0  # most negative inequality multiplier, negated
     if worst > 0.0 and worst > dual_tol * max(max(ll), -min(ll), 1.0):
-        return None  # a negative multiplier: W is not optimal
+        return None, x  # a negative multiplier: W is not optimal, x_W a feasible start on it
     z = np.zeros(m)
     if wl:
         lz = lam[me:]
@@ -179,4 +213,4 @@ def solve_working_set(
         z[W] = lz
     # 1/2 x'Px + q'x with P x = -q - C'lambda and C x = d
     obj = 0.5 * (_ddot(q, x) - _ddot(lam, d)) if len(ll) else 0.5 * _ddot(q, x)
-    return ActiveSetResult(x, lam[:me] if me else None, z, obj, "optimal", W, 1, 0, 0)
+    return ActiveSetResult(x, lam[:me] if me else None, z, obj, "optimal", W, 1, 0, 0), None

@@ -29,7 +29,7 @@ import scipy.sparse as spa
 from qpsolvers import Problem, Solution
 
 from walkqp.solver.activeset import solve_active_set
-from walkqp.solver.equality import solve_working_set
+from walkqp.solver.equality import first_iteration
 from walkqp.solver.linalg import _cholesky, _tri_handle
 from walkqp.solver.phase1 import _phase1_point
 
@@ -118,8 +118,8 @@ def solve_qp(
         ``feas_tol``, ``dual_tol``, ``dep_tol``, ``step_tol`` (see
         :func:`solve_active_set`); ``hess_inv`` (P^{-1}): the first subproblem on
         ``working_set`` is then tried before any initial point is needed
-        (:func:`solve_working_set`), so a right guess costs one equality
-        solve; ``verbose`` is accepted and ignored.
+        (:func:`walkqp.solver.equality.first_iteration`), so a right guess costs
+        one equality solve; ``verbose`` is accepted and ignored.
 
     Returns
     -------
@@ -134,7 +134,9 @@ def solve_qp(
         ``added``, ``removed``, ``local_solves`` and ``phase1`` (how x0 was
         obtained: ``"initvals"``, ``"unconstrained"``, ``"lp"``, or
         ``"working_set"`` when the first subproblem on the guess was optimal and
-        no x0 was needed).
+        no x0 was needed, ``"working_set_point"`` when its solution x_W was
+        feasible with a negative multiplier and the method went on from x_W,
+        :func:`walkqp.solver.equality.first_iteration`).
     """
     options = dict(options)
     options.pop("verbose", None)
@@ -251,12 +253,16 @@ def solve_qp(
     res = None
     if hess_inv is not None:
         # a hot start that may need no initial point: the first subproblem on the guess
-        res = solve_working_set(
-            q, Gs, hs, A, b, working_set=sorted(set(ws_int)), hess_inv=hess_inv,
+        ws_sorted = sorted(set(ws_int))
+        res, start = first_iteration(
+            q, Gs, hs, A, b, working_set=ws_sorted, hess_inv=hess_inv,
             feas_tol=feas_tol, dual_tol=float(options.get("dual_tol", 1e-10)),
         )  # fmt: skip
         if res is not None:
             phase1 = "working_set"
+        elif start is not None and x0 is None:
+            # x_W: feasible with the guessed rows active, only a multiplier negative
+            x0, phase1, ws_int = start, "working_set_point", ws_sorted
     if res is None:
         if x0 is None:
             x0, phase1 = _phase1_point(chol_arg, n, q, Gs, hs, A, b, feas_tol)

@@ -21,7 +21,14 @@ in W, a fresh k x k Cholesky factorisation per iteration costs less than the
 O(N^2) products, and the whole iteration is a few microseconds compiled.  The
 dependence test of a new row is the same quantity as the QR version's:
 the distance of its row to the span of W in the metric of P^-1, relative to
-its norm, ``sqrt(S_ii - s' S_W^-1 s) / sqrt(S_ii) <= dep_tol``.
+its norm, ``sqrt(S_ii - s' S_W^-1 s) / sqrt(S_ii) <= dep_tol``.  Computed as a
+difference of squares it carries a rounding error of a few eps S_ii, so a
+squared relative distance under ``dep_tol^2 + 64 eps`` counts as dependent (a
+distance under about 1e-7): below that the difference is rounding, and a row
+at an exactly dependent position (two opposite edges of one sample) would
+otherwise pass and leave S_W singular.  The start's test grows the factor of
+S_W one accepted row at a time (:func:`_append_row`): one triangular solve
+per guessed row instead of a factorisation.
 
 At a degenerate vertex reached right after a drop the Python method resolves
 the vertex exactly (:mod:`walkqp.solver.degenerate`, anti-cycling); this
@@ -61,6 +68,8 @@ from walkqp.solver.sampled import SampledRows
 #: kernel return codes
 OPTIMAL, ITERATIONS, DEGENERATE, SINGULAR, INFEASIBLE_START, OUT_OF_RANGE = range(6)
 _CHUNK = 8  # iterations per kernel call when a time limit is checked
+#: the rounding floor of a squared relative distance computed as S_ii - s' S_W^-1 s
+_DEP_FLOOR = 64 * float(np.finfo(float).eps)
 
 
 @njit(cache=True, nogil=True, fastmath=True)
@@ -82,7 +91,42 @@ def _independent(B, R, Q, ks, nrm, W, kw, n_fixed, cand, dep_tol, S, wx, wy, idx
         a /= S[i, i]
         S[k - 1, i] = a
         s2 -= a * a
-    return s2 > (dep_tol * dep_tol) * d
+    return s2 > (dep_tol * dep_tol + _DEP_FLOOR) * d
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _append_row(B, R, Q, ks, nrm, k, n_fixed, cand, dep_tol, L, wx, wy, idx):  # noqa: ANN001, ANN202
+    """Append G row ``cand`` to the factor ``L[:k, :k]`` if it is independent (as :func:`_independent`).
+
+    Row k of S is ``(w_k . w_c) Q[k_cand, k_c]`` (a G row c) or ``R[k_cand, j_c]`` (an
+    A row), its diagonal d; with ``a = L^-1 s`` the row is independent iff
+    ``d - a'a > dep_tol^2 d``, and then ``L[k] = [a', sqrt(d - a'a)]``.
+    """
+    me = 2 * n_fixed
+    ax = nrm[cand, 0]
+    ay = nrm[cand, 1]
+    kc = ks[cand]
+    d = (ax * ax + ay * ay) * Q[kc, kc]
+    if not d > 0.0:
+        return False
+    for c in range(k):
+        w = ax * wx[c] + ay * wy[c]
+        L[k, c] = w * (Q[kc, idx[c]] if c >= me else R[kc, idx[c]])
+    s2 = d
+    for i in range(k):
+        a = L[k, i]
+        for p in range(i):
+            a -= L[i, p] * L[k, p]
+        a /= L[i, i]
+        L[k, i] = a
+        s2 -= a * a
+    if not s2 > (dep_tol * dep_tol + _DEP_FLOOR) * d:
+        return False
+    L[k, k] = math.sqrt(s2)
+    wx[k] = ax
+    wy[k] = ay
+    idx[k] = kc
+    return True
 
 
 @njit(cache=True, nogil=True, fastmath=True)
@@ -335,13 +379,18 @@ def _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_tol, r, W
             if not abs(b[c] - x[j]) <= feas_tol * bmax:
                 return INFEASIBLE_START, 0
     kt = me + W.shape[0]
-    S = np.empty((kt, kt))
+    L = np.empty((kt, kt))
     wx = np.empty(kt)
     wy = np.empty(kt)
     idx = np.empty(kt, np.int64)
     seen = np.zeros(m, np.bool_)
     kw = 0
     cap = W.shape[0] - 1
+    # the Cholesky factor L of S = C P^-1 C' of [A; G_W], grown one accepted row at a
+    # time: a candidate's test is one triangular solve with it (what _independent
+    # computes after factorising S_W anew, in the same order of operations)
+    _assemble(B, R, Q, ks, nrm, W, 0, n_fixed, L, wx, wy, idx)
+    pd = _cholesky(L, me)
     for g in range(guess.shape[0]):
         i = guess[g]
         if seen[i]:
@@ -349,7 +398,11 @@ def _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_tol, r, W
         seen[i] = True
         if not r[i] <= feas_tol:
             continue
-        if kw < cap and _independent(B, R, Q, ks, nrm, W, kw, n_fixed, i, dep_tol, S, wx, wy, idx):
+        if (
+            kw < cap
+            and pd
+            and _append_row(B, R, Q, ks, nrm, me + kw, n_fixed, i, dep_tol, L, wx, wy, idx)
+        ):
             W[kw] = i
             kw += 1
     return OPTIMAL, kw
@@ -520,27 +573,91 @@ def solve_structured(
     t_start = time.perf_counter()
     B, R, Q, H1 = data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu, data.H_block
     M, ks, nrm = structure.Pzu, structure.row_sample, structure.normals
+    bb = _EMPTY if b is None else b
+    x = np.array(x0, dtype=float)
+    guess = np.asarray(working_set, dtype=np.intp).reshape(-1)
+    W, r, lam, state, z = buffers(B.shape[0], ks.shape[0], n_fixed)
+    # one compiled call: start, iterations, multipliers (a time-limited run: its
+    # first chunk of iterations, the clock read between chunks in :func:`conclude`)
+    limit = first_chunk(max_iter, time_limit)
+    code, obj = _solve_all(
+        q, h, bb, B, R, Q, M, H1, ks, nrm, n_fixed, x, guess, feas_tol, dual_tol, dep_tol,
+        step_tol, limit, limit >= max_iter, r, W, state, lam, z,
+    )  # fmt: skip
+    return conclude(
+        code, obj, q, h, b, n_fixed, structure, data, x, W, r, lam, state, z,
+        max_iter=max_iter, time_limit=time_limit, t_start=t_start, feas_tol=feas_tol,
+        dual_tol=dual_tol, dep_tol=dep_tol, step_tol=step_tol, G=G, chol=chol,
+        chol_inv=chol_inv, A=A,
+    )  # fmt: skip
+
+
+def buffers(
+    N: int, m: int, n_fixed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The kernel's work arrays for 2N variables, m rows and 2 n_fixed equalities:
+    W (its capacity + 1), r = h - G x (m,), lam, state (6,), z (m,)."""
+    me = 2 * n_fixed
+    cap = capacity(N, m, n_fixed)
+    return (
+        np.empty(cap + 1, dtype=np.intp),
+        np.empty(m),
+        np.empty(me + cap + 1),
+        np.zeros(6, dtype=np.int64),  # kw, it, added, removed, dropped_here, skip_active
+        np.empty(m),
+    )
+
+
+def capacity(N: int, m: int, n_fixed: int) -> int:
+    """The most inequality rows W can hold: min(2N, 2 n_fixed + m) - 2 n_fixed (at least 1 row
+    in all), as no more than 2N rows of [A; G_W] can be independent."""
+    me = 2 * n_fixed
+    return max(min(2 * N, me + m), 1) - me
+
+
+def first_chunk(max_iter: int, time_limit: float | None) -> int:
+    """Iterations of the first kernel call: all of them, or one chunk when a clock is read."""
+    return max_iter if time_limit is None else min(max_iter, _CHUNK)
+
+
+def conclude(
+    code: int,
+    obj: float,
+    q: np.ndarray,
+    h: np.ndarray,
+    b: np.ndarray | None,
+    n_fixed: int,
+    structure: object,
+    data: object,
+    x: np.ndarray,
+    W: np.ndarray,
+    r: np.ndarray,
+    lam: np.ndarray,
+    state: np.ndarray,
+    z: np.ndarray,
+    *,
+    max_iter: int,
+    time_limit: float | None,
+    t_start: float,
+    feas_tol: float,
+    dual_tol: float,
+    dep_tol: float,
+    step_tol: float,
+    G: object = None,
+    chol: object = None,
+    chol_inv: np.ndarray | None = None,
+    A: np.ndarray | None = None,
+) -> ActiveSetResult:
+    """The result after the first call of :func:`_solve_all` (on the :func:`buffers`):
+    the rest of a time-limited run, the hand-over at a degenerate vertex, the status."""
+    B, R, Q, H1 = data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu, data.H_block
+    M, ks, nrm = structure.Pzu, structure.row_sample, structure.normals
     N = B.shape[0]
     m = ks.shape[0]
     me = 2 * n_fixed
     bb = _EMPTY if b is None else b
-    x = np.array(x0, dtype=float)
-    guess = np.asarray(working_set, dtype=np.intp).reshape(-1)
-    cap = max(min(2 * N, me + m), 1) - me
-    W = np.empty(cap + 1, dtype=np.intp)
-    r = np.empty(m)
-    lam = np.empty(me + cap + 1)
     y = None if not me else np.zeros(me)
-    state = np.zeros(6, dtype=np.int64)  # kw, it, added, removed, dropped_here, skip_active
-    z = np.empty(m)
-    # one compiled call: start, iterations, multipliers (a time-limited run: its
-    # first chunk of iterations, the clock read between chunks below)
-    limit = max_iter if time_limit is None else min(max_iter, _CHUNK)
-    final = limit >= max_iter
-    code, obj = _solve_all(
-        q, h, bb, B, R, Q, M, H1, ks, nrm, n_fixed, x, guess, feas_tol, dual_tol, dep_tol,
-        step_tol, limit, final, r, W, state, lam, z,
-    )  # fmt: skip
+    final = first_chunk(max_iter, time_limit) >= max_iter
     if code in (OPTIMAL, SINGULAR) or (code == ITERATIONS and final):
         kw, it, added, removed = state.tolist()[:4]
         status = {OPTIMAL: "optimal", SINGULAR: "singular"}.get(code, "iteration_limit")
@@ -549,7 +666,6 @@ def solve_structured(
         if not math.isfinite(obj):
             status = "singular"  # never report a non-finite point
         return ActiveSetResult(x, y, z, obj, status, W[:kw].copy(), it, added, removed)
-    kw = int(state[0])
     if code == OUT_OF_RANGE:
         raise ValueError(f"working_set index out of range [0, {m})")
     if code == INFEASIBLE_START:
