@@ -211,9 +211,9 @@ def _worker_main(
             # each call timed by the harness clock too, GC off; a slow or failing
             # solve is not repeated (the repeat budget counts max(solve_s, harness_s))
             outs = solve_repeats(adapter, qp, previous, prev_qp, repeats, budget, BaseException)
-            for out in outs:
-                conn.send(("outcome", out))
-            conn.send(("done", None))
+            # all repeats in one message: one pickle, one write, one wake-up of the parent
+            # (they are all done before any is sent, so nothing is held back)
+            conn.send(("outcomes", outs))
         elif kind == "commit":
             _, qp_enc, outcome = msg
             try:
@@ -577,13 +577,12 @@ class IsolatedAdapter:
             except (EOFError, OSError):
                 failure = ("crash", f"worker died ({worker.exit_description()})")
                 break
-            if msg[0] == "outcome":
-                outcomes.append(msg[1])
+            if msg[0] == "outcomes":
+                outcomes.extend(msg[1])
                 t_last = time.monotonic()
-            elif msg[0] == "ack":  # a commit's, sent before this solve
-                self._unacked = max(0, self._unacked - 1)
-            elif msg[0] == "done":
                 break
+            if msg[0] == "ack":  # a commit's, sent before this solve
+                self._unacked = max(0, self._unacked - 1)
         ipc_wall = time.monotonic() - t_start
         if failure is not None:
             status, reason = failure
