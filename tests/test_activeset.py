@@ -14,7 +14,7 @@ import pytest
 import qpsolvers
 import scipy.linalg
 import scipy.optimize
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from qpsolvers import problems as qp_problems
 
@@ -160,6 +160,7 @@ def test_random_qp_matches_quadprog(seed, n, m, me, warm):
     m=st.integers(0, 20),
     boxed=st.sampled_from(["lb", "ub", "both"]),
 )
+@example(seed=20, n=20, m=18, boxed="lb")  # HiGHS's simplex: "Unknown" on its phase-1 LP
 def test_random_qp_with_bounds_matches_quadprog(seed, n, m, boxed):
     P, q, G, h, _, _, xf = random_qp(seed, n, m, 0)
     rng = np.random.default_rng(seed + 1)

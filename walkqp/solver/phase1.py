@@ -30,7 +30,8 @@ def find_feasible_point(
         max_{x, t}  t   s.t.  G_i x + t ||G_i||_2 <= h_i,   A x = b,
                               0 <= t <= margin_cap
 
-    with :func:`scipy.optimize.linprog` (``method="highs"``), whose x is at
+    with :func:`scipy.optimize.linprog` (``method="highs"``, then ``"highs-ipm"`` if
+    that stops for another reason than infeasibility), whose x is at
     Euclidean distance >= t from every constraint hyperplane (an interior
     point if one exists, so a start with few degeneracies).  Rows with
     ``h_i = +inf`` are ignored.
@@ -39,8 +40,8 @@ def find_feasible_point(
     -------
     (x, status) : x is None unless status is ``"feasible"``; status is
         ``"feasible"``, ``"infeasible"`` (the LP is infeasible) or
-        ``"failed"`` (HiGHS stopped for another reason or its point violates
-        the constraints by more than ``feas_tol``).
+        ``"failed"`` (both methods stopped for another reason, or their points
+        violate the constraints by more than ``feas_tol``).
     """
     from scipy.optimize import linprog
 
@@ -71,25 +72,34 @@ def find_feasible_point(
     A_ub = np.hstack((Gf, norms[:, None]))
     A_eq = np.hstack((A, np.zeros((me, 1)))) if me else None
     bounds = [(None, None)] * n + [(0.0, margin_cap)]
-    res = linprog(
-        c,
-        A_ub=A_ub,
-        b_ub=hf,
-        A_eq=A_eq,
-        b_eq=b if me else None,
-        bounds=bounds,
-        method="highs",
-        options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10},
-    )
-    if res.status == 2:
-        return None, "infeasible"
-    if res.status != 0 or res.x is None:
-        return None, "failed"
-    x = np.asarray(res.x[:n], dtype=float)
-    ok = (Gf @ x - hf).max() <= feas_tol
-    if me:
-        ok = ok and np.abs(A @ x - b).max() <= feas_tol * max(1.0, np.abs(b).max())
-    return (x, "feasible") if ok else (None, "failed")
+    for method in _LP_METHODS:
+        res = linprog(
+            c,
+            A_ub=A_ub,
+            b_ub=hf,
+            A_eq=A_eq,
+            b_eq=b if me else None,
+            bounds=bounds,
+            method=method,
+            options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10},
+        )
+        if res.status == 2:
+            return None, "infeasible"
+        if res.status != 0 or res.x is None:
+            continue  # e.g. HiGHS's simplex ending in model status "Unknown": the next method
+        x = np.asarray(res.x[:n], dtype=float)
+        ok = (Gf @ x - hf).max() <= feas_tol
+        if me:
+            ok = ok and np.abs(A @ x - b).max() <= feas_tol * max(1.0, np.abs(b).max())
+        if ok:
+            return x, "feasible"
+    return None, "failed"
+
+
+#: HiGHS's choice (dual simplex here), then its interior-point method: on some
+#: feasible LPs with free variables the simplex stops with model status "Unknown"
+#: (seen on a random 20-variable, 34-row margin LP) where the IPM solves it
+_LP_METHODS = ("highs", "highs-ipm")
 
 
 def _phase1_point(
