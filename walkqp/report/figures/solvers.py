@@ -133,9 +133,15 @@ def fig_performance_profile(
     ``times``: one row per window, one column per entry label
     (``backend/variant``), time in seconds, NaN where the entry failed.
     """
-    fig = _figure(9.0, 4.8)
-    ax = fig.add_subplot()
     labels = list(times.columns)
+    # the legend (one entry per column of ``times``) beside the axes: in two columns
+    # past 18 entries, and the figure as tall as its rows need (a whole solver set has
+    # about 40 entries: in one column of a 4.8-inch figure it was cut off and squeezed
+    # the axes flat)
+    ncol = 1 if len(labels) <= 18 else 2
+    rows = math.ceil(len(labels) / ncol)
+    fig = _figure(9.0 + 2.6 * (ncol - 1), max(4.8, 0.19 * rows + 1.2))
+    ax = fig.add_subplot()
     if not labels or len(times) == 0:
         _no_data(ax, "no data")
     else:
@@ -157,7 +163,9 @@ def fig_performance_profile(
             )
         ax.set_xscale("log")
         ax.set_xlim(1.0, tmax)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+        ax.legend(
+            loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False, ncol=ncol
+        )
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel(r"$\tau$ (time / best time on the window)")
     ax.set_ylabel(r"fraction of windows solved within $\tau$")
