@@ -437,3 +437,21 @@ def test_fig1_from_real_rollouts(rollouts, tmp_path: Path) -> None:
         assert min(d) < 1e-7
     out = F.fig_preview_window(data, tmp_path / "fig1.png")
     assert out.read_bytes().startswith(PNG) and mpimg.imread(out).shape[1] > 600
+
+
+def test_solver_times_figure_draws_one_point_per_window_from_the_rounds() -> None:
+    """A combination timed in rounds: the median of its successful rounds per window;
+    a window is failed only when no round succeeded (then at the median of all rounds)."""
+    from walkqp.report.figures.solvers import _per_window
+
+    rows = pd.DataFrame(
+        {
+            "window": [0, 0, 0, 1, 1, 2, 2],
+            "time_median_s": [1.0, 3.0, 100.0, 2.0, 4.0, 5.0, 7.0],
+            "success": [True, True, False, True, True, False, False],
+        }
+    )
+    out = _per_window(rows.sample(frac=1.0, random_state=0))  # any row order
+    assert out["window"].tolist() == [0, 1, 2]
+    assert out["time_median_s"].tolist() == [2.0, 3.0, 6.0]
+    assert out["success"].tolist() == [True, True, False]

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.lines import Line2D
+from matplotlib.ticker import NullLocator
 
 from walkqp.report.figures.style import (
     _figure,
@@ -33,7 +34,11 @@ def fig_solver_times(
     """Per-window QP time per backend and variant, one panel per backend, log y.
 
     ``windows``: columns backend, variant, window, time_median_s, success
-    (bool), for one settings profile.  Failed windows are drawn as red crosses.
+    (bool), for one settings profile.  A combination timed in rounds has one
+    row per window and round: its line is the median over the successful
+    rounds of each window, and a window is failed (a red cross, at the median
+    of its rounds' times) when no round succeeded.  The legend's median is
+    over all successful rows, as in summary.csv.
     """
     backends = backend_order(windows["backend"]) if len(windows) else []
     n = max(1, len(backends))
@@ -46,7 +51,11 @@ def fig_solver_times(
     for ax, b in zip(axes, backends, strict=False):
         sub = windows[windows["backend"] == b]
         for v in variant_order(sub["variant"]):
-            s = sub[sub["variant"] == v].sort_values("window")
+            rows = sub[sub["variant"] == v]
+            t_rows = _ms(rows["time_median_s"])
+            ok_rows = np.asarray(rows["success"], dtype=bool)
+            med = np.nanmedian(t_rows[ok_rows]) if ok_rows.any() else float("nan")
+            s = _per_window(rows)
             t = _ms(s["time_median_s"])
             ok = np.asarray(s["success"], dtype=bool)
             ax.plot(
@@ -55,7 +64,7 @@ def fig_solver_times(
                 color=backend_color(b),
                 ls=variant_style(v),
                 lw=0.9,
-                label=f"{v} (median {np.nanmedian(t[ok]) if ok.any() else float('nan'):.3g} ms)",
+                label=f"{v} (median {med:.3g} ms)",
             )
             if (~ok).any():
                 ax.plot(
@@ -77,12 +86,28 @@ def fig_solver_times(
         _no_data(axes[0], "no rows")
     elif positive.size:
         axes[0].set_yscale("log")
+        for ax in axes:
+            # decades only: the minor ticks of 18 shared log axes were half the drawing time
+            ax.yaxis.set_minor_locator(NullLocator())
     for ax in axes[::ncols]:
         ax.set_ylabel("time (ms)")
     for ax in axes[-ncols:]:
         ax.set_xlabel("window")
     fig.suptitle(title)
     return _save(fig, path)
+
+
+def _per_window(rows: pd.DataFrame) -> pd.DataFrame:
+    """One row per window: the median time of its successful rounds (of all its rounds
+    when none succeeded), and whether any succeeded; sorted by window."""
+    ok = np.asarray(rows["success"], dtype=bool)
+    t = pd.to_numeric(rows["time_median_s"], errors="coerce").to_numpy(dtype=float)
+    frame = pd.DataFrame({"window": rows["window"].to_numpy(), "ok": ok, "t": t})
+    frame["t_ok"] = np.where(ok, t, np.nan)
+    g = frame.groupby("window", sort=True)
+    out = pd.DataFrame({"success": g["ok"].any(), "t_ok": g["t_ok"].median(), "t": g["t"].median()})
+    out["time_median_s"] = np.where(out["success"], out["t_ok"], out["t"])
+    return out.reset_index()[["window", "time_median_s", "success"]]
 
 
 def performance_profile(
@@ -116,13 +141,12 @@ def performance_profile(
         taus = np.unique(np.concatenate(([1.0], finite))) if finite.size else np.array([1.0])
     taus = np.asarray(taus, dtype=float)
     n = max(1, T.shape[0])
-    rho = np.array(
-        [
-            [np.count_nonzero(R[:, j] <= tau * (1 + 1e-12)) / n for j in range(T.shape[1])]
-            for tau in taus
-        ]
-    )
-    return taus, rho.reshape(len(taus), T.shape[1])
+    # #{i : R_ij <= tau (1 + 1e-12)} for every tau at once: a search in each column's sorted ratios
+    bound = taus * (1 + 1e-12)
+    rho = np.empty((len(taus), T.shape[1]))
+    for j in range(T.shape[1]):
+        rho[:, j] = np.searchsorted(np.sort(R[:, j]), bound, side="right") / n
+    return taus, rho
 
 
 def fig_performance_profile(
