@@ -15,6 +15,7 @@ module            what it holds
 ``compiled``      the first subproblem on W in the walking structure (numba)
 ``structured``    the whole method in that structure, compiled (same rules, iterates)
 ``feasible``      the feasible point (III-D, eq. 14), compiled
+``resume``        after a missed guess: U0 (x_W or eq. 14) and the method in one compiled call
 ``hotstart``      the sliding active-set guess (III-C) and the feasible point (III-D)
 ``guessmap``      the same guess precomputed per pair of window layouts (look-ups)
 ================  ===========================================================
