@@ -126,7 +126,8 @@ def first_iteration(
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
 ) -> tuple[ActiveSetResult | None, np.ndarray | None]:
-    r"""The optimum of the QP if ``working_set`` is its optimal active set, else None.
+    r"""The first iteration on a guessed working set W: the optimum if W is optimal, and
+    else x_W as a start when only a multiplier rules it out.
 
     The first iteration of the primal active-set method from any feasible x0
     on which the rows of W are active solves the equality-constrained
