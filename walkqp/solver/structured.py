@@ -100,7 +100,8 @@ def _append_row(B, R, Q, ks, nrm, k, n_fixed, cand, dep_tol, L, wx, wy, idx):  #
 
     Row k of S is ``(w_k . w_c) Q[k_cand, k_c]`` (a G row c) or ``R[k_cand, j_c]`` (an
     A row), its diagonal d; with ``a = L^-1 s`` the row is independent iff
-    ``d - a'a > dep_tol^2 d``, and then ``L[k] = [a', sqrt(d - a'a)]``.
+    ``d - a'a > (dep_tol^2 + 64 eps) d`` (the rounding floor of the module
+    docstring), and then ``L[k] = [a', sqrt(d - a'a)]``.
     """
     me = 2 * n_fixed
     ax = nrm[cand, 0]
