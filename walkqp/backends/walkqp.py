@@ -275,8 +275,8 @@ class HomegrownAdapter:
                 if code == compiled.OUT_OF_RANGE:
                     rows = guess_active_set(previous_qp, prev_ws, qp, geo)  # raises, as it says
                 res = self._optimal(qp, code, x, lam, z, obj, rows, copy=True)
-                if res is None and code == compiled.NEGATIVE:
-                    start = x
+                if res is None:
+                    start = _start(code, x)
                 first_done = True
             else:
                 rows = (

@@ -21,7 +21,6 @@ of a time-limited run, the hand-over at a degenerate vertex) is
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -31,12 +30,12 @@ from walkqp.solver.compiled import F1, F1W, F2, I1, I1W, LAYOUT_F2, LAYOUT_I1, s
 from walkqp.solver.feasible import _point
 from walkqp.solver.result import ActiveSetResult
 from walkqp.solver.structured import (
-    OPTIMAL,
     OUT_OF_RANGE,
     _solve_all,
     buffers,
     capacity,
     conclude,
+    finished,
     first_chunk,
 )
 
@@ -185,10 +184,8 @@ def resume(
     )  # fmt: skip
     if nk < 0:
         return None
-    if code == OPTIMAL and math.isfinite(obj):  # what :func:`conclude` returns then
-        kw, it, added, removed = state.tolist()[:4]
-        y = lam[: 2 * nf].copy() if nf else None
-        res = ActiveSetResult(x, y, z, obj, "optimal", W[:kw].copy(), it, added, removed)
+    res = finished(code, obj, x, W, lam, state, z, nf, limit >= max_iter)
+    if res is not None:  # the common case, without conclude's unpacking
         return res, kept[:nk].copy()
     res = conclude(
         code, obj, qp.q, qp.h, b, nf, st, d, x, W, r, lam, state, z, max_iter=max_iter,

@@ -74,24 +74,14 @@ _DEP_FLOOR = 64 * float(np.finfo(float).eps)
 
 @njit(cache=True, nogil=True, fastmath=True)
 def _independent(B, R, Q, ks, nrm, W, kw, n_fixed, cand, dep_tol, S, wx, wy, idx):  # noqa: ANN001, ANN202
-    """Whether G row ``cand`` is independent of [A; G_W] (relative distance > dep_tol)."""
-    W[kw] = cand
-    k = _assemble(B, R, Q, ks, nrm, W, kw + 1, n_fixed, S, wx, wy, idx)
-    d = S[k - 1, k - 1]
-    if not d > 0.0:
+    """Whether G row ``cand`` is independent of [A; G_W] (relative distance > dep_tol).
+
+    S_W is factorised anew, then :func:`_append_row` makes the test on its factor.
+    """
+    k = _assemble(B, R, Q, ks, nrm, W, kw, n_fixed, S, wx, wy, idx)
+    if not _cholesky(S, k):
         return False
-    if not _cholesky(S, k - 1):
-        return False
-    # s' S_W^-1 s with y = L_W^-1 s
-    s2 = d
-    for i in range(k - 1):
-        a = S[k - 1, i]
-        for p in range(i):
-            a -= S[i, p] * S[k - 1, p]
-        a /= S[i, i]
-        S[k - 1, i] = a
-        s2 -= a * a
-    return s2 > (dep_tol * dep_tol + _DEP_FLOOR) * d
+    return _append_row(B, R, Q, ks, nrm, k, n_fixed, cand, dep_tol, S, wx, wy, idx)
 
 
 @njit(cache=True, nogil=True, fastmath=True)
@@ -621,6 +611,29 @@ def first_chunk(max_iter: int, time_limit: float | None) -> int:
     return max_iter if time_limit is None else min(max_iter, _CHUNK)
 
 
+def finished(
+    code: int,
+    obj: float,
+    x: np.ndarray,
+    W: np.ndarray,
+    lam: np.ndarray,
+    state: np.ndarray,
+    z: np.ndarray,
+    n_fixed: int,
+    final: bool,
+) -> ActiveSetResult | None:
+    """The result when the first call of :func:`_solve_all` ended the run (optimal,
+    singular, or out of iterations in a ``final`` call), else None."""
+    if not (code in (OPTIMAL, SINGULAR) or (code == ITERATIONS and final)):
+        return None
+    kw, it, added, removed = state.tolist()[:4]
+    status = {OPTIMAL: "optimal", SINGULAR: "singular"}.get(code, "iteration_limit")
+    y = lam[: 2 * n_fixed].copy() if n_fixed else None
+    if not math.isfinite(obj):
+        status = "singular"  # never report a non-finite point
+    return ActiveSetResult(x, y, z, obj, status, W[:kw].copy(), it, added, removed)
+
+
 def conclude(
     code: int,
     obj: float,
@@ -651,6 +664,11 @@ def conclude(
 ) -> ActiveSetResult:
     """The result after the first call of :func:`_solve_all` (on the :func:`buffers`):
     the rest of a time-limited run, the hand-over at a degenerate vertex, the status."""
+    done = finished(
+        code, obj, x, W, lam, state, z, n_fixed, first_chunk(max_iter, time_limit) >= max_iter
+    )
+    if done is not None:
+        return done
     B, R, Q, H1 = data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu, data.H_block
     M, ks, nrm = structure.Pzu, structure.row_sample, structure.normals
     N = B.shape[0]
@@ -658,15 +676,6 @@ def conclude(
     me = 2 * n_fixed
     bb = _EMPTY if b is None else b
     y = None if not me else np.zeros(me)
-    final = first_chunk(max_iter, time_limit) >= max_iter
-    if code in (OPTIMAL, SINGULAR) or (code == ITERATIONS and final):
-        kw, it, added, removed = state.tolist()[:4]
-        status = {OPTIMAL: "optimal", SINGULAR: "singular"}.get(code, "iteration_limit")
-        if y is not None:
-            y[:] = lam[:me]
-        if not math.isfinite(obj):
-            status = "singular"  # never report a non-finite point
-        return ActiveSetResult(x, y, z, obj, status, W[:kw].copy(), it, added, removed)
     if code == OUT_OF_RANGE:
         raise ValueError(f"working_set index out of range [0, {m})")
     if code == INFEASIBLE_START:
