@@ -10,6 +10,8 @@ module             what it holds
 ``qp``             :class:`WindowQP`, one window's QP (9)-(12) and its layout
 ``window``         :class:`WindowBuilder`: the window QP from the state, with
                    everything that depends only on the sampling precomputed
+``ocp``            :class:`WindowOCP`: one window as stages (A_k, B_k, rows per
+                   sample, weights, state), what every form of its QP assembles
 ``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows
 =================  ==========================================================
 

@@ -63,6 +63,9 @@ class SamplingData:
     Qs, Qr : (N, 3), (N, N): per axis ``g = Qs x_hat + Qr S_ref``.
     Pzu_inv : (N, N) inverse of Pzu (the paper's Pu^-1 per axis).
     Pzu_inv_Pzs : (N, 3) ``Pzu^-1 Pzs`` so that U0 = Pzu^-1 Z^f - Pzu^-1 Pzs x_hat (14).
+    alpha, beta : the weights of eq. (11) that H and Qs were built with, and
+    com_height, gravity : the h and g of eq. (4) (what :func:`walkqp.mpc.ocp.describe`
+        hands to the non-condensed forms).
     """
 
     sampling_id: int
@@ -80,6 +83,10 @@ class SamplingData:
     Pzu_Hinv: np.ndarray | None = None
     Pzu_Hinv_Pzu: np.ndarray | None = None
     H_block: np.ndarray | None = None
+    alpha: float = 0.0
+    beta: float = 0.0
+    com_height: float = 0.0
+    gravity: float = 0.0
 
     @property
     def N(self) -> int:
@@ -117,6 +124,10 @@ def precompute(sampling_id: int, intervals: tuple[float, ...], sc: Scenario) -> 
         Pzu_Hinv=PH,
         Pzu_Hinv_Pzu=np.ascontiguousarray((PHP + PHP.T) / 2),
         H_block=np.ascontiguousarray(H1),
+        alpha=float(a),
+        beta=float(b),
+        com_height=float(sc.robot.com_height),
+        gravity=float(sc.robot.gravity),
     )
 
 
