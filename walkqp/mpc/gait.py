@@ -10,6 +10,17 @@ row's residual is a distance in metres).  In the paper's notation (5),
 A sample at time t belongs to the phase with ``t_start < t <= t_end``: the ZMP
 sample z_k closes the interval (t_{k-1}, t_k], which never straddles a
 support change when the sampling respects criterion c2.
+
+Feet may be turned (a yaw per footstep, e.g. along a curved path from
+:mod:`walkqp.mpc.plan`): a single-support polygon is the rotated foot
+rectangle, a double-support polygon the convex hull of both rotated feet, so
+the normals stay unit and (5) keeps its form.  Edge order (the j of c_k^j in
+the sliding guess, III-C o1): counterclockwise, starting with the edge whose
+outward normal is closest to the polygon's heading -- the foot's yaw (its
+front edge) in single support, the mean yaw of the two feet in double
+support.  The order depends on the polygon only, so it is the same in every
+window that sees the polygon; with all yaws 0 it is the order by the normal's
+angle from +x (front edge first) that straight walks always had.
 """
 
 from __future__ import annotations
@@ -20,7 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from walkqp.mpc.scenario import Footstep, Scenario
+from walkqp.mpc.plan import rectangle_corners
+from walkqp.mpc.scenario import Scenario
 
 _EPS = 1e-9
 
@@ -29,15 +41,17 @@ _EPS = 1e-9
 class Polygon:
     """Convex support polygon ``normals @ z <= offsets``.
 
-    Edges are ordered by the angle of their outward normal in [0, 2 pi),
-    starting with the front edge (normal +x), so that edge j of the same foot
-    is the same constraint c^j in every sample (regular constraints).
+    Edges are counterclockwise, starting with the front edge (the outward
+    normal closest to ``heading``; normal +x for a foot aligned with x), so
+    that edge j of the same foot is the same constraint c^j in every sample
+    (regular constraints).
     """
 
     normals: np.ndarray  # (p, 2), unit rows
     offsets: np.ndarray  # (p,)
     vertices: np.ndarray  # (p, 2), counterclockwise
     centre: np.ndarray  # (2,), the reference S_ref for this support
+    heading: float = 0.0  # radians: the foot's yaw, or the mean yaw of both feet
 
     @property
     def n_edges(self) -> int:
@@ -56,16 +70,29 @@ class Polygon:
         return self.vertices.mean(axis=0)
 
 
-def foot_corners(x: float, y: float, length: float, width: float) -> np.ndarray:
-    """The four corners of an axis-aligned foot rectangle centred at (x, y)."""
-    hl, hw = length / 2.0, width / 2.0
-    return np.array([[x + hl, y + hw], [x - hl, y + hw], [x - hl, y - hw], [x + hl, y - hw]])
+def foot_corners(x: float, y: float, length: float, width: float, yaw: float = 0.0) -> np.ndarray:
+    """The four corners of a foot rectangle centred at (x, y), turned by ``yaw`` (radians).
+
+    Counterclockwise from the front-left corner; ``yaw = 0`` is axis-aligned
+    (:func:`walkqp.mpc.plan.rectangle_corners`).
+    """
+    return rectangle_corners(x, y, yaw, length, width)
 
 
-def polygon_from_points(points: np.ndarray, centre: np.ndarray) -> Polygon:
+def mean_heading(a: float, b: float) -> float:
+    """The mean direction of two yaws, ``atan2(sin a + sin b, cos a + cos b)`` (radians)."""
+    if a == b:
+        return a
+    return math.atan2(math.sin(a) + math.sin(b), math.cos(a) + math.cos(b))
+
+
+def polygon_from_points(points: np.ndarray, centre: np.ndarray, heading: float = 0.0) -> Polygon:
     """Convex hull of ``points`` as a :class:`Polygon`, collinear vertices removed.
 
-    Staggered feet give a hexagon (6 edges), side-by-side feet a rectangle (4).
+    Staggered feet give a hexagon (6 edges), side-by-side feet a rectangle
+    (4); turned feet may give up to 8.  The edges run counterclockwise from
+    the one whose outward normal is closest to ``heading`` (a tie within 1e-9
+    rad goes to the counterclockwise side).
     """
     hull = ConvexHull(points)
     verts = points[hull.vertices]  # counterclockwise in 2-D
@@ -81,15 +108,21 @@ def polygon_from_points(points: np.ndarray, centre: np.ndarray) -> Polygon:
     normals = np.column_stack([edges[:, 1], -edges[:, 0]])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     offsets = np.einsum("ij,ij->i", normals, verts)
-    angle = np.mod(np.arctan2(normals[:, 1], normals[:, 0]) + 1e-9, 2 * math.pi)
-    order = np.argsort(angle, kind="stable")
+    # angle of each normal from the heading, in [-pi, pi)
+    rel = np.mod(np.arctan2(normals[:, 1], normals[:, 0]) - heading + math.pi, 2 * math.pi)
+    rel -= math.pi
+    p = len(verts)
+    first = min(range(p), key=lambda j: (round(abs(float(rel[j])), 9), bool(rel[j] < 0)))
+    order = (np.arange(p) + first) % p  # the hull is counterclockwise already
     # vertices re-ordered so that vertex j starts edge j
-    return Polygon(normals[order], offsets[order], verts[order], np.asarray(centre, float))
+    return Polygon(
+        normals[order], offsets[order], verts[order], np.asarray(centre, float), float(heading)
+    )
 
 
 @dataclass(frozen=True)
 class PlacedFoot:
-    """A footstep with its index and the time span it is on the ground."""
+    """A footstep with its index, yaw (radians) and the time span it is on the ground."""
 
     index: int
     side: str
@@ -97,6 +130,7 @@ class PlacedFoot:
     y: float
     t_start: float
     t_end: float
+    yaw: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -132,20 +166,6 @@ class Timeline:
         return [float(e) for e in self.ends[:-1] if t0 + _EPS < e < t1 - _EPS]
 
 
-def _landings(sc: Scenario) -> list[Footstep]:
-    g = sc.gait
-    if g.footsteps:
-        return list(g.footsteps)
-    swing = "left" if g.first_support == "right" else "right"
-    out = []
-    for i in range(1, g.n_steps + 1):
-        x = (i if i < g.n_steps else i - 1) * g.step_length
-        y = g.step_width / 2 if swing == "left" else -g.step_width / 2
-        out.append(Footstep(swing, x, y))
-        swing = "left" if swing == "right" else "right"
-    return out
-
-
 def build_timeline(sc: Scenario) -> Timeline:
     """Footsteps and support phases of a scenario.
 
@@ -155,28 +175,41 @@ def build_timeline(sc: Scenario) -> Timeline:
     """
     r, g = sc.robot, sc.gait
     length, width = r.foot_length - 2 * r.margin, r.foot_width - 2 * r.margin
+    # [index, side, x, y, t_start, yaw] of the foot on the ground on each side
     on_ground: dict[str, list] = {
-        "left": [0 if g.first_support == "left" else 1, "left", 0.0, g.step_width / 2, 0.0],
-        "right": [0 if g.first_support == "right" else 1, "right", 0.0, -g.step_width / 2, 0.0],
+        "left": [0 if g.first_support == "left" else 1, "left", 0.0, g.step_width / 2, 0.0, 0.0],
+        "right": [
+            0 if g.first_support == "right" else 1,
+            "right",
+            0.0,
+            -g.step_width / 2,
+            0.0,
+            0.0,
+        ],
     }
     placed: list[PlacedFoot] = []
     phases: list[Phase] = []
 
     def single(side: str) -> Polygon:
         f = on_ground[side]
-        return polygon_from_points(foot_corners(f[2], f[3], length, width), np.array([f[2], f[3]]))
+        corners = foot_corners(f[2], f[3], length, width, f[5])
+        return polygon_from_points(corners, np.array([f[2], f[3]]), f[5])
 
     def double() -> Polygon:
         lf, rf = on_ground["left"], on_ground["right"]
         pts = np.vstack(
-            [foot_corners(lf[2], lf[3], length, width), foot_corners(rf[2], rf[3], length, width)]
+            [
+                foot_corners(lf[2], lf[3], length, width, lf[5]),
+                foot_corners(rf[2], rf[3], length, width, rf[5]),
+            ]
         )
-        return polygon_from_points(pts, np.array([(lf[2] + rf[2]) / 2, (lf[3] + rf[3]) / 2]))
+        centre = np.array([(lf[2] + rf[2]) / 2, (lf[3] + rf[3]) / 2])
+        return polygon_from_points(pts, centre, mean_heading(lf[5], rf[5]))
 
     def feet_ids() -> tuple[int, ...]:
         return tuple(sorted((on_ground["left"][0], on_ground["right"][0])))
 
-    landings = _landings(sc)
+    landings = g.landings()
     t = g.initial_double_support if landings else math.inf
     phases.append(Phase(0, "double", 0.0, t, feet_ids(), double()))
     next_index = 2
@@ -193,16 +226,18 @@ def build_timeline(sc: Scenario) -> Timeline:
             )
         )
         lifted = on_ground[step_.side]
-        placed.append(PlacedFoot(lifted[0], lifted[1], lifted[2], lifted[3], lifted[4], t))
+        placed.append(
+            PlacedFoot(lifted[0], lifted[1], lifted[2], lifted[3], lifted[4], t, lifted[5])
+        )
         t += g.single_support
-        on_ground[step_.side] = [next_index, step_.side, step_.x, step_.y, t]
+        on_ground[step_.side] = [next_index, step_.side, step_.x, step_.y, t, step_.yaw]
         next_index += 1
         last = k == len(landings) - 1
         t_end = math.inf if last else t + g.double_support
         phases.append(Phase(len(phases), "double", t, t_end, feet_ids(), double()))
         t = t_end
     for f in sorted(on_ground.values(), key=lambda f: f[0]):
-        placed.append(PlacedFoot(f[0], f[1], f[2], f[3], f[4], math.inf))
+        placed.append(PlacedFoot(f[0], f[1], f[2], f[3], f[4], math.inf, f[5]))
     placed.sort(key=lambda f: f.index)
     ends = np.array([p.t_end for p in phases])
     return Timeline(tuple(placed), tuple(phases), ends)
@@ -213,7 +248,10 @@ class GeometryTable:
     """Per-phase polygon geometry, flat, to place Z^f points quickly.
 
     ``normals[start[p] + j]`` and ``vertices[start[p] + j]`` are edge j of
-    phase p (vertex j starts edge j); ``centroid[p]`` is inside the polygon.
+    phase p (vertex j starts edge j); ``centroid[p]`` is inside the polygon;
+    ``heading[p]`` is the polygon's heading (radians: the foot's yaw, the
+    mean yaw in double support), the frame in which the hot start tells the
+    lateral side of a step from its forward part.
     """
 
     start: np.ndarray
@@ -223,6 +261,7 @@ class GeometryTable:
     centroid: np.ndarray
     centre: np.ndarray
     ends: np.ndarray
+    heading: np.ndarray | None = None
 
 
 def geometry_table(timeline: Timeline) -> GeometryTable:
@@ -238,4 +277,5 @@ def geometry_table(timeline: Timeline) -> GeometryTable:
         centroid=np.array([p.midpoint() for p in polys]),
         centre=np.array([p.centre for p in polys]),
         ends=np.asarray(timeline.ends, dtype=float),
+        heading=np.array([p.heading for p in polys], dtype=float),
     )

@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from walkqp.mpc.plan import Stride, path_landings, rectangle_corners, rectangles_overlap
+
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 _TOL = 1e-9
 
@@ -44,11 +46,30 @@ class Robot:
 
 @dataclass(frozen=True)
 class Footstep:
-    """One planned foot placement (axis-aligned rectangle centred at x, y)."""
+    """One planned foot placement: a rectangle centred at (x, y), turned by ``yaw``.
+
+    ``yaw`` is in radians (counterclockwise from +x; 0 = axis-aligned).  In a
+    TOML file the key ``yaw`` of ``[[gait.footsteps]]`` is in degrees.
+    """
 
     side: str
     x: float
     y: float
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A run of ``n_steps`` strides along the path (``[[gait.segment]]``).
+
+    ``turn`` is the heading change over the run, in degrees (0: straight;
+    > 0: to the left, a constant-curvature arc), see :mod:`walkqp.mpc.plan`.
+    """
+
+    n_steps: int
+    step_length: float
+    step_width: float
+    turn: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -61,6 +82,13 @@ class Gait:
     (1-based) lands the swing foot at x = i * step_length; the last step brings
     the feet side by side, and the final double support lasts forever.  An
     explicit ``footsteps`` list replaces the generated landing positions.
+
+    Plans from a path (:mod:`walkqp.mpc.plan`): ``path = "arc"`` turns the
+    heading by ``turn`` degrees, evenly over the ``n_steps - 1`` strides (a
+    constant-curvature arc of arc length ``step_length`` per stride); a list
+    of ``segments`` chains runs of their own length, width and turn (then
+    ``n_steps`` is their stride count + 1, the closing step).  Each foot sits
+    at +-width/2 normal to the path with yaw = the path heading.
     """
 
     first_support: str = "right"
@@ -71,6 +99,32 @@ class Gait:
     double_support: float = 0.1
     initial_double_support: float = 0.8
     footsteps: tuple[Footstep, ...] = ()
+    path: str = "straight"
+    turn: float = 0.0
+    segments: tuple[Segment, ...] = ()
+
+    def strides(self) -> list[Stride]:
+        """The path's runs of strides, turns in radians (see :mod:`walkqp.mpc.plan`)."""
+        if self.segments:
+            return [
+                Stride(s.n_steps, s.step_length, s.step_width, math.radians(s.turn))
+                for s in self.segments
+            ]
+        if self.n_steps < 2:
+            return []
+        turn = math.radians(self.turn) if self.path == "arc" else 0.0
+        return [Stride(self.n_steps - 1, self.step_length, self.step_width, turn)]
+
+    def landings(self) -> list[Footstep]:
+        """Every landing of the plan: the explicit ``footsteps``, or those of the path."""
+        if self.footsteps:
+            return list(self.footsteps)
+        if self.n_steps == 0:
+            return []
+        return [
+            Footstep(f.side, f.x, f.y, f.yaw)
+            for f in path_landings(self.strides(), self.first_support, self.step_width)
+        ]
 
 
 @dataclass(frozen=True)
@@ -247,6 +301,9 @@ _SCHEMA: dict[str, dict[str, Check]] = {
         "double_support": _positive,
         "initial_double_support": _positive,
         "footsteps": lambda v: None if isinstance(v, list) else "must be an array of tables",
+        "path": _choice("straight", "arc"),
+        "turn": lambda v: None if _num(v) else "must be a number (degrees)",
+        "segment": lambda v: None if isinstance(v, list) else "must be an array of tables",
     },
     "mpc": {"alpha": _nonneg, "beta": _nonneg, "preview": _positive},
     "sampling": {
@@ -270,6 +327,13 @@ _FOOTSTEP_SCHEMA: dict[str, Check] = {
     "side": _choice("left", "right"),
     "x": lambda v: None if _num(v) else "must be a number",
     "y": lambda v: None if _num(v) else "must be a number",
+    "yaw": lambda v: None if _num(v) else "must be a number (degrees)",
+}
+_SEGMENT_SCHEMA: dict[str, Check] = {
+    "n_steps": _posint,
+    "step_length": lambda v: None if _num(v) else "must be a number",
+    "step_width": _positive,
+    "turn": lambda v: None if _num(v) else "must be a number (degrees)",
 }
 _TOP = {"name": _string, "description": _string}
 
@@ -285,6 +349,58 @@ def _check_table(
         problem = schema[key](value)
         if problem:
             raise ScenarioError(source, f"{prefix}{key}", f"{problem}, got {value!r}")
+
+
+def _segments(source: str, gait_d: dict[str, Any]) -> tuple[Segment, ...]:
+    """The ``[[gait.segment]]`` runs (popped from ``gait_d``), checked against the other keys.
+
+    A segment list replaces ``path``/``turn`` (each run has its own turn) and
+    fixes ``n_steps`` (strides + 1); none of these plans mixes with explicit
+    ``footsteps``.  Missing ``step_length``/``step_width`` come from ``[gait]``.
+    """
+    raw = gait_d.pop("segment", [])
+    path, turn = gait_d.get("path", "straight"), gait_d.get("turn", 0.0)
+    if path == "straight" and turn != 0:
+        raise ScenarioError(
+            source, "gait.turn", f"a straight path cannot turn (got {turn!r}): set path = 'arc'"
+        )
+    defaults = Gait()
+    length = float(gait_d.get("step_length", defaults.step_length))
+    width = float(gait_d.get("step_width", defaults.step_width))
+    out: list[Segment] = []
+    for i, seg in enumerate(raw):
+        key = f"gait.segment[{i}]"
+        if not isinstance(seg, dict):
+            raise ScenarioError(
+                source, key, "must be a table {n_steps, step_length, step_width, turn}"
+            )
+        _check_table(source, f"{key}.", seg, _SEGMENT_SCHEMA)
+        if "n_steps" not in seg:
+            raise ScenarioError(source, f"{key}.n_steps", "missing")
+        out.append(
+            Segment(
+                n_steps=seg["n_steps"],
+                step_length=float(seg.get("step_length", length)),
+                step_width=float(seg.get("step_width", width)),
+                turn=float(seg.get("turn", 0.0)),
+            )
+        )
+    if out:
+        if path == "arc":
+            raise ScenarioError(
+                source, "gait.path", "'arc' with [[gait.segment]]: the segments carry the turns"
+            )
+        n = sum(seg.n_steps for seg in out) + 1
+        if "n_steps" in gait_d and gait_d["n_steps"] != n:
+            raise ScenarioError(
+                source,
+                "gait.n_steps",
+                f"{gait_d['n_steps']} disagrees with the segments ({n - 1} strides + the closing step = {n})",
+            )
+        gait_d["n_steps"] = n
+    elif path == "arc" and gait_d.get("n_steps", defaults.n_steps) < 2:
+        raise ScenarioError(source, "gait.n_steps", "an arc needs at least 2 steps (one stride)")
+    return tuple(out)
 
 
 def _multiple(x: float, base: float) -> bool:
@@ -330,7 +446,9 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
             raise ScenarioError(
                 source, f"gait.footsteps[{i}]", f"missing {', '.join(sorted(missing))}"
             )
-        steps.append(Footstep(fs["side"], float(fs["x"]), float(fs["y"])))
+        yaw = math.radians(float(fs.get("yaw", 0.0)))
+        steps.append(Footstep(fs["side"], float(fs["x"]), float(fs["y"]), yaw))
+    segments = _segments(source, gait_d)
     pushes: list[Push] = []
     for i, p in enumerate(data.get("pushes", [])):
         if not isinstance(p, dict):
@@ -366,7 +484,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         name=name,
         description=data.get("description", ""),
         robot=Robot(**floats(section("robot"))),
-        gait=Gait(**floats(gait_d), footsteps=tuple(steps)),
+        gait=Gait(**floats(gait_d), footsteps=tuple(steps), segments=segments),
         mpc=MPC(**floats(section("mpc"))),
         sampling=Sampling(**sampling_d),
         run=Run(**floats(section("run"))),
@@ -441,24 +559,18 @@ def _check_consistency(sc: Scenario, source: str, sampling_keys: set[str]) -> No
         )
     # feet must not overlap: side by side at the start, and each consecutive pair
     width = r.foot_width - 2 * r.margin
-    length = r.foot_length - 2 * r.margin
     if g.step_width < width - _TOL:
         raise ScenarioError(
             source,
             "gait.step_width",
             f"{g.step_width} m is narrower than the foot ({width} m): the feet overlap",
         )
-    if g.footsteps:
-        prev = {"left": (0.0, g.step_width / 2), "right": (0.0, -g.step_width / 2)}
-        for i, fs in enumerate(g.footsteps):
-            other = prev["left" if fs.side == "right" else "right"]
-            if abs(fs.x - other[0]) < length - _TOL and abs(fs.y - other[1]) < width - _TOL:
-                raise ScenarioError(
-                    source,
-                    f"gait.footsteps[{i}]",
-                    f"the {fs.side} foot at ({fs.x}, {fs.y}) overlaps the other foot at {other}",
-                )
-            prev[fs.side] = (fs.x, fs.y)
+    if g.footsteps and (g.segments or g.path == "arc"):
+        key = "gait.segment" if g.segments else "gait.path"
+        raise ScenarioError(
+            source, key, "a path plan and explicit [[gait.footsteps]] exclude each other"
+        )
+    _check_overlaps(sc, source)
     for i, p in enumerate(sc.pushes):
         if p.window >= sc.run.windows:
             raise ScenarioError(
@@ -466,6 +578,41 @@ def _check_consistency(sc: Scenario, source: str, sampling_keys: set[str]) -> No
                 f"pushes[{i}].window",
                 f"{p.window} is past the last recorded window {sc.run.windows - 1}",
             )
+
+
+def _check_overlaps(sc: Scenario, source: str) -> None:
+    """Each landing's foot must not overlap the other foot on the ground (rotated rectangles)."""
+    r, g = sc.robot, sc.gait
+    width = r.foot_width - 2 * r.margin
+    length = r.foot_length - 2 * r.margin
+    prev = {
+        "left": Footstep("left", 0.0, g.step_width / 2),
+        "right": Footstep("right", 0.0, -g.step_width / 2),
+    }
+    strides = g.strides()
+    for i, fs in enumerate(g.landings()):
+        other = prev["left" if fs.side == "right" else "right"]
+        a = rectangle_corners(fs.x, fs.y, fs.yaw, length, width)
+        b = rectangle_corners(other.x, other.y, other.yaw, length, width)
+        if rectangles_overlap(a, b):
+            if g.footsteps:
+                key = f"gait.footsteps[{i}]"
+            elif g.segments:
+                run, seen = 0, strides[0].n_steps
+                while run < len(strides) - 1 and i >= seen:
+                    run += 1
+                    seen += strides[run].n_steps
+                key = f"gait.segment[{run}]"
+            else:
+                key = "gait.turn" if g.path == "arc" else "gait.step_length"
+            raise ScenarioError(
+                source,
+                key,
+                f"the {fs.side} foot of landing {i} at ({fs.x:.4g}, {fs.y:.4g}, yaw "
+                f"{math.degrees(fs.yaw):.4g} deg) overlaps the other foot at "
+                f"({other.x:.4g}, {other.y:.4g}, yaw {math.degrees(other.yaw):.4g} deg)",
+            )
+        prev[fs.side] = fs
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -521,11 +668,15 @@ def to_toml(sc: Scenario) -> str:
     for sect in ("robot", "gait", "mpc", "sampling", "run", "baseline"):
         d = asdict(getattr(sc, sect))
         steps = d.pop("footsteps", None)
+        segments = d.pop("segments", None)
         lines.append(f"[{sect}]")
         lines += [f"{k} = {fmt(v)}" for k, v in d.items()]
         lines.append("")
         for fs in steps or ():
+            fs["yaw"] = math.degrees(fs["yaw"])  # degrees in TOML
             lines += ["[[gait.footsteps]]", *(f"{k} = {fmt(v)}" for k, v in fs.items()), ""]
+        for seg in segments or ():
+            lines += ["[[gait.segment]]", *(f"{k} = {fmt(v)}" for k, v in seg.items()), ""]
     for p in sc.pushes:
         lines += ["[[pushes]]", *(f"{k} = {fmt(v)}" for k, v in asdict(p).items()), ""]
     return "\n".join(lines)
