@@ -66,7 +66,7 @@ from walkqp.mpc.qp import WindowLayout, WindowQP
 from walkqp.mpc.sampling import SamplingError
 from walkqp.mpc.window import WindowBuilder
 from walkqp.solver import compiled
-from walkqp.solver.hotstart import _TOL_T, _closest_edge, _edge_towards, _lateral
+from walkqp.solver.hotstart import _TOL_T, _closest_edge, _edge_towards, _heading, _lateral
 
 __all__ = [
     "DEFAULT_MAX_PAIRS",
@@ -302,7 +302,7 @@ def _state_free(
             ps = nl.sample_polygon.item(k0 - 1)
             others = [p for p, (j0, _) in new_span.items() if p != ps and phases[j0] != "double"]
             if others and phases[k0 - 1] != "double":
-                out_dir = _lateral(geo.centre[ps] - geo.centre[others[-1]])
+                out_dir = _lateral(geo.centre[ps] - geo.centre[others[-1]], _heading(geo, ps))
                 before_rows.append(
                     _row_in(nl, last_new, last_poly, _edge_towards(geo, last_poly, out_dir))
                 )
@@ -330,7 +330,7 @@ def _state_free(
         for j in [j for j in np.argsort(along)[:2] if along[j] < -1e-12]:
             before_rows.append(_row_in(nl, last_new, last_poly, int(j)))
         first_b, last_b = new_span[prev_foot]
-        inner = _edge_towards(geo, prev_foot, _lateral(d))
+        inner = _edge_towards(geo, prev_foot, _lateral(d, _heading(geo, prev_foot)))
         if last_b < last_new:
             before_rows.append(_row_in(nl, last_b, prev_foot, inner))
         if uniform and len(singles) >= 2:
@@ -343,7 +343,12 @@ def _state_free(
     if singles and (ends_here or terminal):
         d = geo.centre[last_poly] - geo.centre[singles[-1]]
         after_rows.append(
-            _row_in(nl, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
+            _row_in(
+                nl,
+                last_new,
+                last_poly,
+                _edge_towards(geo, last_poly, _lateral(d, _heading(geo, last_poly))),
+            )
         )
     return before_rows, release, after_rows
 

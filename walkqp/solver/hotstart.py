@@ -101,11 +101,27 @@ def _closest_edge(geo: GeometryTable, polygon: int, normal: np.ndarray) -> int:
     return int(np.argmax(geo.normals[s : s + c] @ normal))
 
 
-def _lateral(d: np.ndarray) -> np.ndarray:
-    """Unit lateral direction (+-y) of a step d, or d itself for a pure forward step."""
-    return (
-        np.array([0.0, 1.0 if d[1] > 0 else -1.0]) if abs(d[1]) > 1e-12 else d / np.linalg.norm(d)
-    )
+def _lateral(d: np.ndarray, heading: float = 0.0) -> np.ndarray:
+    """Unit lateral direction of a step d in the frame of a foot with yaw ``heading``.
+
+    With ``v = [-sin heading, cos heading]`` the foot's left direction, the
+    lateral direction is ``sign(d . v) v`` (+-y for feet aligned with x), or
+    d itself (normalised) for a pure forward step.
+    """
+    if heading == 0.0:
+        return (
+            np.array([0.0, 1.0 if d[1] > 0 else -1.0])
+            if abs(d[1]) > 1e-12
+            else d / np.linalg.norm(d)
+        )
+    v = np.array([-np.sin(heading), np.cos(heading)])
+    side = float(d @ v)
+    return (1.0 if side > 0 else -1.0) * v if abs(side) > 1e-12 else d / np.linalg.norm(d)
+
+
+def _heading(geo: GeometryTable, polygon: int) -> float:
+    """Heading (radians) of a polygon of the table; 0 for tables without headings."""
+    return 0.0 if geo.heading is None else geo.heading.item(polygon)
 
 
 def _edge_towards(
@@ -233,7 +249,7 @@ def guess_active_set(
                 p for p, (j0, _) in new_span.items() if p != ps and nl.sample_phase[j0] != "double"
             ]
             if before and nl.sample_phase[k0 - 1] != "double":
-                out_dir = _lateral(geo.centre[ps] - geo.centre[before[-1]])
+                out_dir = _lateral(geo.centre[ps] - geo.centre[before[-1]], _heading(geo, ps))
                 row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, out_dir))
                 if row is not None:
                     out.append(row)
@@ -267,7 +283,7 @@ def guess_active_set(
             if row is not None:
                 out.append(row)
         first_b, last_b = new_span[before]
-        inner = _edge_towards(geo, before, _lateral(d))
+        inner = _edge_towards(geo, before, _lateral(d, _heading(geo, before)))
         # the irregular companion: the inner side of the previous foot, at its last sample
         if last_b < last_new:
             row = _row_of(new, last_b, before, inner)
@@ -282,7 +298,8 @@ def guess_active_set(
     # a single support ending exactly at the end of the preview: its outer side is active there
     if singles and (ends_here or terminal):
         d = geo.centre[last_poly] - geo.centre[singles[-1]]
-        row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
+        lateral = _lateral(d, _heading(geo, last_poly))
+        row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, lateral))
         if row is not None:
             out.append(row)
     return _rows(out)
