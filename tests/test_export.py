@@ -65,7 +65,7 @@ def test_export_writes_the_five_files_readable_like_qpbenchmark(tmp_path, capsys
     } <= set(tr.columns)
     assert set(tr["support"]) == {"left", "right", "double"}
     fs = pd.read_csv(out / "short.footsteps.csv")
-    assert list(fs.columns) == ["index", "side", "x", "y", "t_start", "t_end"]
+    assert list(fs.columns) == ["index", "side", "x", "y", "t_start", "t_end", "yaw"]
     assert (out / "short.scenario.toml").read_text().count("[[pushes]]") == 1
 
 

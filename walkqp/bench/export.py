@@ -7,7 +7,7 @@
   (it reshapes P, G, A to ``(size // n, n)`` with ``n = q.size``);
 - ``NAME.windows.csv``: sizes, layout and reference active set per window;
 - ``NAME.trajectory.csv``: the CoM and ZMP at every control period;
-- ``NAME.footsteps.csv``: the footstep plan with the time span of each foot;
+- ``NAME.footsteps.csv``: the footstep plan with the time span and yaw (rad) of each foot;
 - ``NAME.scenario.toml``: the fully resolved parameters.
 """
 
@@ -72,6 +72,7 @@ def qp_table(ro: Rollout) -> pd.DataFrame:
 
 
 def footsteps_table(ro: Rollout) -> pd.DataFrame:
+    """One row per foot of the plan: index, side, centre x, y, time span, yaw (radians)."""
     return pd.DataFrame(
         [
             {
@@ -81,6 +82,7 @@ def footsteps_table(ro: Rollout) -> pd.DataFrame:
                 "y": f.y,
                 "t_start": f.t_start,
                 "t_end": f.t_end,
+                "yaw": f.yaw,
             }
             for f in ro.timeline.feet
         ]

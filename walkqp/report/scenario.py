@@ -281,12 +281,19 @@ def _scenario_report(
             for k, d in (("foot_length", 0.2172), ("foot_width", 0.138), ("margin", 0.0))
         )
         size_note = "" if robot else " (scenario.toml unusable: HRP-2 default foot size)"
+        # free footsteps: the plan the controller was given, drawn as outlines (optional file)
+        planned, _why = (
+            read_table(folder / "planned_footsteps.csv", ("index", "side", "x", "y"))
+            if (folder / "planned_footsteps.csv").is_file()
+            else (None, "")
+        )
+        plan_note = ", planned footsteps dotted" if planned is not None else ""
         doc.figure(
             folder,
             f"{fig}/walk_plane.png",
-            f"Footsteps ({fl:g} x {fw:g} m{', margin ' + format(mg, 'g') + ' m' if mg else ''}){size_note}, CoM and ZMP in the ground plane",
+            f"Footsteps ({fl:g} x {fw:g} m{', margin ' + format(mg, 'g') + ' m' if mg else ''}){size_note}{plan_note}, CoM and ZMP in the ground plane",
             lambda p: F.fig_walk_plane(
-                st.footsteps, st.trajectory, fl, fw, p, margin=mg, title=st.name
+                st.footsteps, st.trajectory, fl, fw, p, margin=mg, title=st.name, planned=planned
             ),
         )
         events: dict[str, float] = {}

@@ -12,11 +12,32 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from matplotlib.patches import Patch, Rectangle
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from matplotlib.patches import Polygon as PolygonPatch
 
+from walkqp.mpc.plan import rectangle_corners
 from walkqp.report.figures.style import _FOOT_COLOR, _SUPPORT_COLOR, _figure, _save
 
 # ----------------------------------------------------------------- the walk
+
+
+def _yaws(footsteps: pd.DataFrame) -> np.ndarray:
+    """The ``yaw`` column (radians), 0 where it is absent or not a number (older tables)."""
+    if "yaw" not in footsteps:
+        return np.zeros(len(footsteps))
+    yaw = pd.to_numeric(footsteps["yaw"], errors="coerce").to_numpy(dtype=float)
+    return np.where(np.isfinite(yaw), yaw, 0.0)
+
+
+def _footprints(footsteps: pd.DataFrame, length: float, width: float) -> list[np.ndarray]:
+    """Corners (4, 2) of each footstep's rectangle, turned by its yaw."""
+    xs = np.asarray(footsteps["x"], float)
+    ys = np.asarray(footsteps["y"], float)
+    return [
+        rectangle_corners(float(x), float(y), float(a), length, width)
+        for x, y, a in zip(xs, ys, _yaws(footsteps), strict=True)
+    ]
 
 
 def fig_walk_plane(
@@ -28,27 +49,29 @@ def fig_walk_plane(
     *,
     margin: float = 0.0,
     title: str = "walk",
+    planned: pd.DataFrame | None = None,
 ) -> Path:
-    """Footsteps (rectangles), CoM and ZMP trajectories in the ground plane.
+    """Footsteps (rectangles turned by their yaw), CoM and ZMP trajectories in the ground plane.
 
-    ``footsteps``: columns index, side, x, y (and t_start: feet placed after
+    ``footsteps``: columns index, side, x, y, optionally yaw (radians,
+    counterclockwise from +x; 0 when absent) and t_start (feet placed after
     the end of ``trajectory`` are left out); ``trajectory``: t, com_x, com_y,
     zmp_x, zmp_y.  A positive ``margin`` draws the shrunk admissible rectangle
-    dashed inside each foot.
+    dashed inside each foot.  ``planned`` (same columns, e.g. the footsteps a
+    free-step controller was given before it placed its own) is drawn as
+    dotted outlines beside the placed feet.
     """
     n_planned = len(footsteps)
     if len(trajectory) and "t_start" in footsteps and "t" in trajectory:
-        footsteps = footsteps[
-            np.asarray(footsteps["t_start"], float) <= float(np.nanmax(trajectory["t"])) + 1e-9
-        ]
-    xs = np.concatenate(
-        [np.asarray(footsteps["x"], float) + d for d in (-foot_length / 2, foot_length / 2)]
-        + [np.asarray(trajectory.get("com_x", []), float)]
-    )
-    ys = np.concatenate(
-        [np.asarray(footsteps["y"], float) + d for d in (-foot_width / 2, foot_width / 2)]
-        + [np.asarray(trajectory.get("com_y", []), float)]
-    )
+        t_max = float(np.nanmax(trajectory["t"])) + 1e-9
+        footsteps = footsteps[np.asarray(footsteps["t_start"], float) <= t_max]
+        if planned is not None and "t_start" in planned:
+            planned = planned[np.asarray(planned["t_start"], float) <= t_max]
+    feet = _footprints(footsteps, foot_length, foot_width)
+    plan = [] if planned is None else _footprints(planned, foot_length, foot_width)
+    corners = np.vstack([*feet, *plan]) if feet or plan else np.zeros((0, 2))
+    xs = np.concatenate([corners[:, 0], np.asarray(trajectory.get("com_x", []), float)])
+    ys = np.concatenate([corners[:, 1], np.asarray(trajectory.get("com_y", []), float)])
     xs, ys = xs[np.isfinite(xs)], ys[np.isfinite(ys)]
     span_x = float(np.ptp(xs)) if xs.size else 1.0
     span_y = float(np.ptp(ys)) if ys.size else 0.4
@@ -56,34 +79,29 @@ def fig_walk_plane(
     axes_h = float(np.clip(axes_w * (span_y + 0.08) / max(span_x + 0.08, 1e-6), 1.0, 7.0))
     fig = _figure(axes_w + 2.0, axes_h + 1.0)
     ax = fig.add_subplot()
-    for row in footsteps.itertuples(index=False):
+    yaws = _yaws(footsteps)
+    for row, quad, yaw in zip(footsteps.itertuples(index=False), feet, yaws, strict=True):
         side = str(row.side)
         c = _FOOT_COLOR.get(side, "0.4")
         ax.add_patch(
-            Rectangle(
-                (row.x - foot_length / 2, row.y - foot_width / 2),
-                foot_length,
-                foot_width,
-                facecolor=c,
-                alpha=0.12,
-                edgecolor=c,
-                lw=1.2,
-                zorder=0,
-            )
+            PolygonPatch(quad, closed=True, facecolor=c, alpha=0.12, edgecolor=c, lw=1.2, zorder=0)
         )
         if margin > 0:
-            ax.add_patch(
-                Rectangle(
-                    (row.x - foot_length / 2 + margin, row.y - foot_width / 2 + margin),
-                    foot_length - 2 * margin,
-                    foot_width - 2 * margin,
-                    fill=False,
-                    edgecolor=c,
-                    ls="--",
-                    lw=0.8,
-                )
+            inner = rectangle_corners(
+                float(row.x),
+                float(row.y),
+                float(yaw),
+                foot_length - 2 * margin,
+                foot_width - 2 * margin,
             )
+            ax.add_patch(PolygonPatch(inner, closed=True, fill=False, edgecolor=c, ls="--", lw=0.8))
         ax.text(row.x, row.y, str(row.index), ha="center", va="center", fontsize=7, color=c)
+    if planned is not None:
+        for row, quad in zip(planned.itertuples(index=False), plan, strict=True):
+            c = _FOOT_COLOR.get(str(row.side), "0.4")
+            ax.add_patch(
+                PolygonPatch(quad, closed=True, fill=False, edgecolor=c, ls=":", lw=1.1, zorder=1)
+            )
     if len(trajectory):
         ax.plot(trajectory["zmp_x"], trajectory["zmp_y"], color="#2ca02c", lw=1.0, label="ZMP")
         ax.plot(trajectory["com_x"], trajectory["com_y"], color="k", lw=1.6, label="CoM")
@@ -102,6 +120,8 @@ def fig_walk_plane(
             label="right foot",
         ),
     ]
+    if planned is not None and len(planned):
+        handles.append(Line2D([], [], color="0.3", ls=":", lw=1.1, label="planned footstep"))
     ax.legend(
         handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False
     )
