@@ -21,7 +21,9 @@ from walkqp.bench.rows import step_statistics
 from walkqp.mpc.closedloop import TRAJECTORY_COLUMNS
 
 #: the paper's scenarios and their roles
-BUILTIN = ("nominal", "perturbed", "variable", "variable-perturbed", "fast")
+BUILTIN = (
+    "nominal", "perturbed", "variable", "variable-perturbed", "fast", "turning", "turning-perturbed",
+)  # fmt: skip
 
 
 #: the preview window of the paper's Fig. 1 and of the push in Fig. 2

@@ -17,7 +17,8 @@ Targets (the control-step issue):
 - the dense window build <= 0.25 x the fastest native hot solve (nominal);
 - walkqp guess <= 1.2 x oracle (every scenario); oracle <= 1.5 x floor (nominal);
 - worst case: walkqp guess p99 <= the fastest other backend's hot median (every scenario);
-- variable sampling: the guess needs zero active-set changes in >= 95 % of windows (variable);
+- variable sampling and turning feet: the guess needs zero active-set changes in >= 95 % of
+  windows (variable, turning);
 - and the previous round's: guess <= 0.2 x the fastest qpsolvers entry, < 1 x the fastest
   factorized native dense solver (nominal).
 """
@@ -36,6 +37,8 @@ from walkqp.report.verdicts import _check, _Claim
 
 CONSTANT = ("nominal", "perturbed", "fast")
 VARIABLE = ("variable", "variable-perturbed")
+#: scenarios whose guess must need zero active-set changes in >= 95 % of windows
+ZERO_CHANGE = ("variable", "turning")
 
 
 def _claim(
@@ -111,7 +114,7 @@ def speed_targets(out_dir: str | Path) -> list[_Claim]:
                 lambda m: m <= 1.0,
             )
         )
-        if name == "variable":
+        if name in ZERO_CHANGE:
             out.append(_zero_change_claim(w, name))
         if name != "nominal":
             continue
