@@ -34,6 +34,13 @@ previous window's final working set:
   inner side edge (the one facing the new foot) of the last sample of the
   previous single support becomes active too, and is guessed.
 
+Turned feet (a yaw per footstep): edge j keeps its meaning from window to
+window because a polygon's edge order depends on the polygon only
+(:mod:`walkqp.mpc.gait`); the rules above read normals and centres only,
+except "inner side" and "outer side", which are the foot's own left or right
+(``_lateral``: the sign of the step along the foot's left direction
+``[-sin yaw, cos yaw]``, the +-y of straight walks).
+
 End of the preview under variable sampling (III-E.2).  The intervals tell
 the schemes apart: a constant grid of T_N with its first interval split in
 T_N / T_1 (constant sampling when T_1 = T_N, III-E.1 otherwise) has exactly
