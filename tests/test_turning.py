@@ -297,6 +297,29 @@ def test_guess_map_equals_the_reference_guess_on_turning(turning_reference):
         assert sorted(np.asarray(got).tolist()) == ref.tolist(), n.qp.name
 
 
+def test_a_vertex_held_at_the_end_of_the_preview_follows_the_end_of_the_window():
+    """Right turn, right foot first: the ZMP sits on a vertex of the last sample for 16 windows."""
+    from walkqp.solver.guessmap import guess_rows
+    from walkqp.solver.hotstart import guess_active_set
+
+    text = (ROOT / "scenarios" / "turning.toml").read_text().replace("turn = 90.0", "turn = -90.0")
+    sc = parse_scenario(tomllib.loads(text), "right-turn.toml").replace_run(windows=250)
+    ro = rollout(sc)
+    assert ro.ok
+    geo = ro.windows[0].qp.geometry
+    held = 0
+    for p, n in zip(ro.windows[224:249], ro.windows[225:250], strict=True):
+        ref = guess_active_set(p.qp, p.active, n.qp, geo)
+        assert sorted(np.asarray(guess_rows(p.qp, p.active, n.qp, geo)).tolist()) == ref.tolist()
+        last = n.qp.layout.n_samples - 1
+        lay = p.qp.layout
+        if (lay.row_sample[p.active] == last).sum() >= 2 and 231 <= n.qp.index <= 240:
+            # two rows of the last sample of a long polygon: guessed on the new last sample
+            assert ref.tolist() == sorted(n.active.tolist()), n.qp.name
+            held += 1
+    assert held >= 5
+
+
 def test_row_table_of_a_turning_walk_and_its_fallback_give_the_same_rows(turning_reference):
     sc = load_scenario("turning")
     ro = turning_reference

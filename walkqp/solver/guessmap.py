@@ -30,7 +30,10 @@ window, or none)::
   rules decide, so no image);
 - ``s_hi(r)``: o1 for every row, the last sample included, and the first
   sample of a polygon seen by one sample only keeps its place as the first
-  sample of that polygon (the reference's ``at_last > 1`` case);
+  sample of that polygon (the reference's ``at_last > 1`` case); but under a
+  constant grid, rows on the last sample of a polygon seen by more than one
+  sample follow the end of the window, as in ``s_lo`` (a vertex held at the
+  end of the preview, seen in turning walks);
 - ``B``: the state-free additions: o3's pair on a new single support at the
   end of the preview and its irregular companion (the inner side of the
   previous foot), or the double-support rule of III-E.2; ``rel``: the
@@ -433,6 +436,13 @@ def build_pair_map(pl: WindowLayout, nl: WindowLayout, geo: GeometryTable, t_new
     lo, hi = images(s_lo), images(s_hi)
     ends = _end_rows(pl, nl, geo, grid)
     lo[on_last] = np.array([ends[j] for j in range(len(ends))], dtype=np.intp)[edges[on_last]]
+    # two or more rows on the last sample of a polygon seen by more than one sample (a
+    # vertex held at the end of the preview): they follow the end of the window too
+    # (constant grid), as a lone row does
+    poly_last = pl.sample_polygon.item(last_prev)
+    first_k, last_k = pl.polygon_span[poly_last]
+    if grid and last_k > first_k:
+        hi[on_last] = lo[on_last]
     before_rows, release, after_rows = _state_free(pl, nl, geo, grid, uniform)
     after = set(after_rows)
     if release in after:

@@ -22,7 +22,12 @@ previous window's final working set:
   push).
 - end of the preview: a constraint on the *last* sample is an artefact of the
   finite preview (it bounds the ZMP where the preview ends); it follows the
-  end of the window rather than time.  If the new last sample has the same
+  end of the window rather than time.  This holds for a lone row on the last
+  sample, and under a constant grid also for two (a vertex) when the
+  polygon of the last sample was seen by more than one sample (a vertex held
+  at the end of the preview, as in turning walks; on a polygon seen by its
+  one last sample the pair is o3's and slides by o1).  If the new last
+  sample has the same
   polygon it is guessed on the new last sample; if the polygon changed to a
   double support, on the edge of the new polygon whose normal is closest.
   (Under variable sampling the rules of the next paragraph decide instead.)
@@ -189,7 +194,7 @@ def guess_active_set(
     out: list[int] = []
     runs: dict[int, tuple[int, int]] = {}
     for k, poly, edge, tk in zip(ks_ws, polys, edges, tk_ws, strict=True):
-        if k == last_prev and at_last == 1:
+        if k == last_prev and (at_last == 1 or (grid and prev_span[poly][1] > prev_span[poly][0])):
             # end-of-preview constraint: follows the end of the window
             if not grid and (last_double or last_poly == poly):
                 continue  # variable sampling: the terminal rules below decide
