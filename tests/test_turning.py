@@ -408,3 +408,16 @@ def test_replace_of_footsteps_keeps_yaw_default():
     sc = load_scenario("nominal")
     g = dataclasses.replace(sc.gait, n_steps=3)
     assert all(f.yaw == 0.0 for f in g.landings())
+
+
+def test_a_push_too_strong_for_the_turn_is_detected_as_a_fall_from_the_rotated_polygon():
+    text = (ROOT / "scenarios" / "turning-perturbed.toml").read_text()
+    text = text.replace("velocity = [0.0, 0.04]", "velocity = [0.5, 0.5]")
+    sc = parse_scenario(tomllib.loads(text), "strong.toml")
+    ro = rollout(sc)
+    assert ro.status == "fall" and ro.windows[-1].status == "fall"
+    # the CoM left the rotated support polygon of that instant by more than fall_distance
+    t = ro.windows[-1].qp.t + sc.sampling.control_dt
+    poly = ro.timeline.phase_at(t).polygon
+    assert abs(poly.heading) > 0.1  # a turned support
+    assert 132 < len(ro.windows) < sc.run.windows
