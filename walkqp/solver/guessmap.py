@@ -30,7 +30,10 @@ window, or none)::
   rules decide, so no image);
 - ``s_hi(r)``: o1 for every row, the last sample included, and the first
   sample of a polygon seen by one sample only keeps its place as the first
-  sample of that polygon (the reference's ``at_last > 1`` case);
+  sample of that polygon (the reference's ``at_last > 1`` case); but under a
+  constant grid, rows on the last sample of a polygon seen by more than one
+  sample follow the end of the window, as in ``s_lo`` (a vertex held at the
+  end of the preview, seen in turning walks);
 - ``B``: the state-free additions: o3's pair on a new single support at the
   end of the preview and its irregular companion (the inner side of the
   previous foot), or the double-support rule of III-E.2; ``rel``: the
@@ -66,7 +69,7 @@ from walkqp.mpc.qp import WindowLayout, WindowQP
 from walkqp.mpc.sampling import SamplingError
 from walkqp.mpc.window import WindowBuilder
 from walkqp.solver import compiled
-from walkqp.solver.hotstart import _TOL_T, _closest_edge, _edge_towards, _lateral
+from walkqp.solver.hotstart import _TOL_T, _closest_edge, _edge_towards, _heading, _lateral
 
 __all__ = [
     "DEFAULT_MAX_PAIRS",
@@ -302,7 +305,7 @@ def _state_free(
             ps = nl.sample_polygon.item(k0 - 1)
             others = [p for p, (j0, _) in new_span.items() if p != ps and phases[j0] != "double"]
             if others and phases[k0 - 1] != "double":
-                out_dir = _lateral(geo.centre[ps] - geo.centre[others[-1]])
+                out_dir = _lateral(geo.centre[ps] - geo.centre[others[-1]], _heading(geo, ps))
                 before_rows.append(
                     _row_in(nl, last_new, last_poly, _edge_towards(geo, last_poly, out_dir))
                 )
@@ -330,7 +333,7 @@ def _state_free(
         for j in [j for j in np.argsort(along)[:2] if along[j] < -1e-12]:
             before_rows.append(_row_in(nl, last_new, last_poly, int(j)))
         first_b, last_b = new_span[prev_foot]
-        inner = _edge_towards(geo, prev_foot, _lateral(d))
+        inner = _edge_towards(geo, prev_foot, _lateral(d, _heading(geo, prev_foot)))
         if last_b < last_new:
             before_rows.append(_row_in(nl, last_b, prev_foot, inner))
         if uniform and len(singles) >= 2:
@@ -343,7 +346,12 @@ def _state_free(
     if singles and (ends_here or terminal):
         d = geo.centre[last_poly] - geo.centre[singles[-1]]
         after_rows.append(
-            _row_in(nl, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
+            _row_in(
+                nl,
+                last_new,
+                last_poly,
+                _edge_towards(geo, last_poly, _lateral(d, _heading(geo, last_poly))),
+            )
         )
     return before_rows, release, after_rows
 
@@ -428,6 +436,13 @@ def build_pair_map(pl: WindowLayout, nl: WindowLayout, geo: GeometryTable, t_new
     lo, hi = images(s_lo), images(s_hi)
     ends = _end_rows(pl, nl, geo, grid)
     lo[on_last] = np.array([ends[j] for j in range(len(ends))], dtype=np.intp)[edges[on_last]]
+    # two or more rows on the last sample of a polygon seen by more than one sample (a
+    # vertex held at the end of the preview): they follow the end of the window too
+    # (constant grid), as a lone row does
+    poly_last = pl.sample_polygon.item(last_prev)
+    first_k, last_k = pl.polygon_span[poly_last]
+    if grid and last_k > first_k:
+        hi[on_last] = lo[on_last]
     before_rows, release, after_rows = _state_free(pl, nl, geo, grid, uniform)
     after = set(after_rows)
     if release in after:

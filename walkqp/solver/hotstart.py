@@ -22,7 +22,12 @@ previous window's final working set:
   push).
 - end of the preview: a constraint on the *last* sample is an artefact of the
   finite preview (it bounds the ZMP where the preview ends); it follows the
-  end of the window rather than time.  If the new last sample has the same
+  end of the window rather than time.  This holds for a lone row on the last
+  sample, and under a constant grid also for two (a vertex) when the
+  polygon of the last sample was seen by more than one sample (a vertex held
+  at the end of the preview, as in turning walks; on a polygon seen by its
+  one last sample the pair is o3's and slides by o1).  If the new last
+  sample has the same
   polygon it is guessed on the new last sample; if the polygon changed to a
   double support, on the edge of the new polygon whose normal is closest.
   (Under variable sampling the rules of the next paragraph decide instead.)
@@ -33,6 +38,13 @@ previous window's final working set:
   irregular companion seen on HRP-2-like gains (alpha = 10, beta = 2): the
   inner side edge (the one facing the new foot) of the last sample of the
   previous single support becomes active too, and is guessed.
+
+Turned feet (a yaw per footstep): edge j keeps its meaning from window to
+window because a polygon's edge order depends on the polygon only
+(:mod:`walkqp.mpc.gait`); the rules above read normals and centres only,
+except "inner side" and "outer side", which are the foot's own left or right
+(``_lateral``: the sign of the step along the foot's left direction
+``[-sin yaw, cos yaw]``, the +-y of straight walks).
 
 End of the preview under variable sampling (III-E.2).  The intervals tell
 the schemes apart: a constant grid of T_N with its first interval split in
@@ -101,11 +113,27 @@ def _closest_edge(geo: GeometryTable, polygon: int, normal: np.ndarray) -> int:
     return int(np.argmax(geo.normals[s : s + c] @ normal))
 
 
-def _lateral(d: np.ndarray) -> np.ndarray:
-    """Unit lateral direction (+-y) of a step d, or d itself for a pure forward step."""
-    return (
-        np.array([0.0, 1.0 if d[1] > 0 else -1.0]) if abs(d[1]) > 1e-12 else d / np.linalg.norm(d)
-    )
+def _lateral(d: np.ndarray, heading: float = 0.0) -> np.ndarray:
+    """Unit lateral direction of a step d in the frame of a foot with yaw ``heading``.
+
+    With ``v = [-sin heading, cos heading]`` the foot's left direction, the
+    lateral direction is ``sign(d . v) v`` (+-y for feet aligned with x), or
+    d itself (normalised) for a pure forward step.
+    """
+    if heading == 0.0:
+        return (
+            np.array([0.0, 1.0 if d[1] > 0 else -1.0])
+            if abs(d[1]) > 1e-12
+            else d / np.linalg.norm(d)
+        )
+    v = np.array([-np.sin(heading), np.cos(heading)])
+    side = float(d @ v)
+    return (1.0 if side > 0 else -1.0) * v if abs(side) > 1e-12 else d / np.linalg.norm(d)
+
+
+def _heading(geo: GeometryTable, polygon: int) -> float:
+    """Heading (radians) of a polygon of the table; 0 for tables without headings."""
+    return 0.0 if geo.heading is None else geo.heading.item(polygon)
 
 
 def _edge_towards(
@@ -166,7 +194,7 @@ def guess_active_set(
     out: list[int] = []
     runs: dict[int, tuple[int, int]] = {}
     for k, poly, edge, tk in zip(ks_ws, polys, edges, tk_ws, strict=True):
-        if k == last_prev and at_last == 1:
+        if k == last_prev and (at_last == 1 or (grid and prev_span[poly][1] > prev_span[poly][0])):
             # end-of-preview constraint: follows the end of the window
             if not grid and (last_double or last_poly == poly):
                 continue  # variable sampling: the terminal rules below decide
@@ -233,7 +261,7 @@ def guess_active_set(
                 p for p, (j0, _) in new_span.items() if p != ps and nl.sample_phase[j0] != "double"
             ]
             if before and nl.sample_phase[k0 - 1] != "double":
-                out_dir = _lateral(geo.centre[ps] - geo.centre[before[-1]])
+                out_dir = _lateral(geo.centre[ps] - geo.centre[before[-1]], _heading(geo, ps))
                 row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, out_dir))
                 if row is not None:
                     out.append(row)
@@ -267,7 +295,7 @@ def guess_active_set(
             if row is not None:
                 out.append(row)
         first_b, last_b = new_span[before]
-        inner = _edge_towards(geo, before, _lateral(d))
+        inner = _edge_towards(geo, before, _lateral(d, _heading(geo, before)))
         # the irregular companion: the inner side of the previous foot, at its last sample
         if last_b < last_new:
             row = _row_of(new, last_b, before, inner)
@@ -282,7 +310,8 @@ def guess_active_set(
     # a single support ending exactly at the end of the preview: its outer side is active there
     if singles and (ends_here or terminal):
         d = geo.centre[last_poly] - geo.centre[singles[-1]]
-        row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, _lateral(d)))
+        lateral = _lateral(d, _heading(geo, last_poly))
+        row = _row_of(new, last_new, last_poly, _edge_towards(geo, last_poly, lateral))
         if row is not None:
             out.append(row)
     return _rows(out)
