@@ -6,30 +6,44 @@ every backend of a solver set (the home-grown hot-started active-set solver
 and the installed QP solvers, cold, warm and hot), and writes one row per
 window and solver, a summary, reports and figures.
 
-Exit status: 0 everything ran and every row succeeded; 1 the run finished but
-something failed on the way (a rollout ended early, a backend failed on some
-window, a backend's own times were far below the harness clock); 2 bad input
-(unknown or malformed scenario, solver set, setting or flag value, an output
-folder that cannot be written), nothing written; 3 an output file could not
-be written during the run (disk full...): the message names the file, and the
-rows finished so far are kept in the scenario's journal
-``windows.partial.csv`` (``--resume`` continues from it).
+Exit status (``--help`` has the table): 0 the run completed, failed rows
+included (they are results, each with its reason); 1 with ``--strict``, some
+row failed or a rollout ended early; 2 bad input (unknown or malformed
+scenario, solver set, setting or flag value, an output folder that cannot be
+written), nothing written; 3 an output file could not be written during the
+run (disk full...): the message names the file, and the rows finished so far
+are kept in the scenario's journal ``windows.partial.csv`` (``--resume``
+continues from it); 4 the run completed but a backend's own times were far
+below the harness clock, so its timings cannot be trusted.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from walkqp.bench.preflight import positive_int, positive_seconds
+from walkqp.bench.defaults import (
+    GIVE_UP_AFTER,
+    REPEAT_BUDGET_S,
+    default_jobs,
+    give_up_count,
+    limit_seconds,
+    scenario_time_limit,
+    time_limit_text,
+)
+from walkqp.bench.preflight import positive_int
 
 EXIT_OK, EXIT_FAILURES, EXIT_BAD_INPUT, EXIT_WRITE_FAILED = 0, 1, 2, 3
+#: the harness cannot trust this run's timings (a backend's own clock far below the harness's)
+EXIT_UNTRUSTED_CLOCK = 4
 SUBCOMMANDS = ("run", "list", "export", "report", "scale", "sweep", "realtime")
 
 
@@ -144,10 +158,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         repeat=args.repeat if args.repeat is not None else (QUICK["repeat"] if args.quick else 5),
         windows=windows,
         mode=args.mode,
-        time_limit=args.time_limit,
+        time_limit=scenario_time_limit(args.time_limit, scenarios[0]),
         resume=args.resume,
         progress=not args.no_progress,
-        jobs=args.jobs,
+        jobs=args.jobs if args.jobs is not None else default_jobs(),
         timed=sset.timed,
         rounds=args.rounds if args.rounds is not None else (1 if args.quick else sset.rounds),
         give_up_after=args.give_up_after,
@@ -164,39 +178,85 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     out = Path(args.out)
     pins = pin_threads()
-    code = EXIT_OK
+    failed = untrusted = False
     t0 = time.perf_counter()
     phase, done = "start", []
+    limits = {sc.name: scenario_time_limit(args.time_limit, sc) for sc in scenarios}
     try:
-        write_environment(out, cfg, sset)
+        write_environment(out, replace(cfg, time_limit=_limits_record(limits)), sset)
         for sc in scenarios:
             phase = sc.name
             t1 = time.perf_counter()
-            df, summary, messages = run_scenario(sc, sset, cfg, out, on_reference=scenario_baseline)
-            _record_wall_time(out / sc.name, time.perf_counter() - t1, cfg)
+            scfg = replace(cfg, time_limit=limits[sc.name])
+            df, summary, messages = run_scenario(
+                sc, sset, scfg, out, on_reference=scenario_baseline
+            )
+            _record_wall_time(out / sc.name, time.perf_counter() - t1, scfg)
             for m in messages:
                 print(m if m.startswith("info: ") else f"note: {m}", file=sys.stderr)
-            if any(not m.startswith(("skipped", "info: ")) for m in messages):
-                code = EXIT_FAILURES
+            f, u = run_verdict(df, messages)
+            failed, untrusted = failed or f, untrusted or u
             print(
-                f"\n{sc.name}: {df['window'].nunique()} windows x {len(summary)} combinations in {time.perf_counter() - t1:.1f} s -> {out / sc.name}"
+                f"\n{sc.name}: {df['window'].nunique()} windows x {len(summary)} combinations in "
+                f"{time.perf_counter() - t1:.1f} s (time limit {time_limit_text(limits[sc.name])})"
+                f" -> {out / sc.name}"
             )
             print(_summary_text(summary))
+            print(_headline_text(df))
             done.append(sc.name)
         phase = "report"
+        report = None
         if not args.no_report:
             try:
                 from walkqp.report import write_report
 
                 write_report(out, [sc.name for sc in scenarios])
+                report = out / "README.md"
             except ImportError:
                 pass
     except OutputWriteError as exc:
         return _write_failed(exc, out, phase, done)
     finally:
         pins.unregister() if hasattr(pins, "unregister") else None
-    print(f"done in {time.perf_counter() - t0:.1f} s")
-    return code
+    where = f"report: {report}" if report is not None else f"tables in {out}"
+    print(f"done in {time.perf_counter() - t0:.1f} s; {where}")
+    return exit_code(failed, untrusted, args.strict)
+
+
+def run_verdict(df: Any, messages: Sequence[str]) -> tuple[bool, bool]:
+    """``(failed, untrusted)`` of one scenario's run.
+
+    ``failed``: some row has ``success`` False, or a note says something
+    failed (a rollout ended early; a note of a skipped backend or an
+    ``info:`` note does not count).  ``untrusted``: some row's ``time_flag``
+    is set (a backend's own times far below the harness clock).
+    """
+    ok = df["success"].astype(bool) if len(df) else []
+    failed = bool(len(df)) and not bool(ok.all())
+    failed = failed or any(not m.startswith(("skipped", "info: ")) for m in messages)
+    flag = df["time_flag"] if "time_flag" in df else []
+    untrusted = bool(len(df)) and bool((flag.notna() & (flag.astype(str) != "")).any())
+    return failed, untrusted
+
+
+def exit_code(failed: bool, untrusted: bool, strict: bool) -> int:
+    """The exit status of a completed run (:data:`EPILOG`).
+
+    :data:`EXIT_UNTRUSTED_CLOCK` when the harness cannot trust the run's
+    timings, else :data:`EXIT_FAILURES` for failures under ``--strict``,
+    else :data:`EXIT_OK`: failed rows are results, as in qpbenchmark.
+    """
+    if untrusted:
+        return EXIT_UNTRUSTED_CLOCK
+    return EXIT_FAILURES if (strict and failed) else EXIT_OK
+
+
+def _limits_record(limits: dict[str, float]) -> Any:
+    """``environment.json``'s time limit: seconds (None for no limit), or one per scenario."""
+    values = {(v if math.isfinite(v) else None) for v in limits.values()}
+    if len(values) == 1:
+        return values.pop()
+    return {k: (v if math.isfinite(v) else None) for k, v in limits.items()}
 
 
 def _record_wall_time(folder: Path, seconds: float, cfg: Any) -> None:
@@ -209,7 +269,8 @@ def _record_wall_time(folder: Path, seconds: float, cfg: Any) -> None:
         folder / "run_time.json",
         json.dumps(
             {"wall_s": round(seconds, 1), "jobs": cfg.jobs, "rounds": cfg.rounds,
-             "time_limit_s": cfg.time_limit, "give_up_after": cfg.give_up_after},
+             "time_limit_s": cfg.time_limit if math.isfinite(cfg.time_limit) else None,
+             "give_up_after": cfg.give_up_after},
             indent=2,
         ) + "\n",
     )  # fmt: skip
@@ -258,7 +319,10 @@ def _write_failed(exc: OSError, out: Path, phase: str, done: list[str]) -> int:
 
 
 def _summary_text(summary) -> str:
-    """A concise table: the fastest first, ratios to the fastest successful entry."""
+    """A concise table: the fastest first, ratios to the fastest successful entry.
+
+    A number that does not exist (no successful window) prints as ``-``.
+    """
     if summary.empty:
         return "  (no rows)"
     s = summary.sort_values(
@@ -275,11 +339,36 @@ def _summary_text(summary) -> str:
         )
         best = g.loc[real, "time_median_s"].min()
         for _, r in g.iterrows():
-            ratio = r["time_median_s"] / best if best and best == best else float("nan")
+            ratio = r["time_median_s"] / best if best and best == best else math.nan
             lines.append(
-                f"  {r['backend']:<10} {r['variant']:<7} {prof:<13} {r['success_rate']:>7.1%} {r['time_median_s'] * 1e6:>8.0f}us {r['time_p95_s'] * 1e6:>8.0f}us {ratio:>9.1f}"
+                f"  {r['backend']:<10} {r['variant']:<7} {prof:<13} {r['success_rate']:>7.1%} "
+                f"{_us(r['time_median_s']):>10} {_us(r['time_p95_s']):>10} {_num(ratio, '.1f'):>9}"
             )
     return "\n".join(lines)
+
+
+def _num(value: Any, spec: str) -> str:
+    """``format(value, spec)``, or ``-`` for a missing (NaN, None) or infinite number."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return "-"
+    return format(v, spec) if math.isfinite(v) else "-"
+
+
+def _us(seconds: Any) -> str:
+    """Seconds as ``"123us"``, ``-`` when missing."""
+    text = _num(float(seconds) * 1e6 if seconds is not None else math.nan, ".0f")
+    return text if text == "-" else f"{text}us"
+
+
+def _headline_text(windows) -> str:
+    """The closing headline of a scenario (:func:`walkqp.report.headline.headline`)."""
+    try:
+        from walkqp.report.headline import headline
+    except ImportError:
+        return ""
+    return "\n".join(headline(windows))
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -325,7 +414,7 @@ def cmd_scale(args: argparse.Namespace) -> int:
         code = main_scale(Ns, args.solvers, settings, args.repeat, Path(args.out), args.windows)
         if code == EXIT_BAD_INPUT:  # refused by the study's own checks: leave nothing behind
             remove_created(created)
-        return code
+        return _completed(code, args.strict)
     except OutputWriteError as exc:
         _err(str(exc))
         return EXIT_WRITE_FAILED
@@ -334,7 +423,7 @@ def cmd_scale(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from walkqp.studies.sweep_run import main as sweep_main
 
-    return sweep_main(
+    code = sweep_main(
         args.sweep,
         workers=args.workers,
         scheduler=args.scheduler,
@@ -343,6 +432,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         quick=args.quick,
         progress=not args.no_progress,
     )
+    return _completed(code, args.strict)
+
+
+def _completed(code: int, strict: bool) -> int:
+    """A study's status: its "some result failed" (1) is 0 unless ``--strict``, as for a run."""
+    return EXIT_OK if (code == EXIT_FAILURES and not strict) else code
 
 
 def cmd_realtime(args: argparse.Namespace) -> int:
@@ -380,15 +475,18 @@ most common commands:
 'run' is the default command: 'walkqp-bench run --help' lists its options.
 
 exit status:
-  0  everything ran and every row succeeded
-  1  the run finished, but some row failed (a backend failed, was inaccurate or too
-     slow on some window), a rollout ended early, or a backend's own times were far
-     below the harness clock: the notes on stderr say which
+  0  the run completed; every row is written, failed rows included: they are results, as
+     in qpbenchmark (each says why in its 'reason'; the notes on stderr count them by rule)
+  1  --strict only: some row failed, or a rollout ended early (scale and sweep: the same
+     with --strict); 'realtime': walkqp applied a ZMP-violating control (a bug, always
+     checked); 'export': the reference rollout ended early
   2  bad input (scenario, solver set, settings profile, flag value, output folder):
      nothing written
   3  an output file could not be written during the run (disk full...): the message
      names the file; the finished rows are kept in <out>/<scenario>/windows.partial.csv
      and --resume continues from them
+  4  the run completed but its timings cannot be trusted: a backend's own times were far
+     below the harness clock (its rows carry time_flag; the notes name it)
 """
 
 
@@ -424,10 +522,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--repeat-budget",
-        type=positive_seconds,
-        default=0.01,
+        type=limit_seconds,
+        default=REPEAT_BUDGET_S,
         metavar="SECONDS",
-        help="stop repeating a window once its solves add up to more than this (default 0.01)",
+        help="stop repeating a window once its solves add up to more than this "
+        f"(default {REPEAT_BUDGET_S:g}; 'none': every repeat)",
     )
     r.add_argument("--windows", help="subset of recorded windows, e.g. 0:100 or 120,132")
     r.add_argument("--out", default="results", help="output folder (default results)")
@@ -439,17 +538,21 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mode", choices=("replay", "closed-loop"), default="replay")
     r.add_argument(
         "--time-limit",
-        type=positive_seconds,
-        default=1.0,
-        help="per-solve time limit in seconds, by the adapter's or the harness's clock, whichever is slower (default 1)",
+        type=limit_seconds,
+        default=None,
+        metavar="SECONDS",
+        help="per-solve time limit in seconds, by the adapter's or the harness's clock, whichever "
+        "is slower (default: the scenario's control period, 0.02 s for the constant and variable "
+        "schemes, 0.005 s for fast sampling; 'none': no limit)",
     )
     r.add_argument(
         "--give-up-after",
-        type=positive_int,
-        default=0,
+        type=give_up_count,
+        default=GIVE_UP_AFTER,
         metavar="K",
         help="replay: a combination over the time limit on each of its first K windows is not "
-        "solved on the others; their rows are recorded with status 'skipped' (default: never)",
+        "solved on the others; their rows are recorded with status 'skipped' "
+        f"(default {GIVE_UP_AFTER}; 0: never)",
     )
     r.add_argument(
         "--rounds",
@@ -467,8 +570,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--jobs",
         type=positive_int,
-        default=1,
-        help="backends run at once (their combinations each in a worker process; default 1; replay mode)",
+        default=None,
+        help="backends run at once (their combinations each in a worker process; replay mode; "
+        f"default: one per available core, here {default_jobs()})",
+    )
+    r.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 when some row failed or a rollout ended early (default: a completed run "
+        "exits 0, failed rows are results)",
     )
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-report", action="store_true", help="tables only, no report and figures")
@@ -494,6 +604,11 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--repeat", type=positive_int, default=3)
     sc.add_argument("--windows", type=positive_int, default=40, help="windows per N")
     sc.add_argument("--out", default="results")
+    sc.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 when some entry failed a window or a reference walk ended early",
+    )
     sc.set_defaults(func=cmd_scale)
     sw = sub.add_parser(
         "sweep", help="a sweep file's cells x backend groups on Dask (walkqp.studies.sweep_run)"
@@ -512,6 +627,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="the sweep's [quick] subset (what CI runs)"
     )
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.add_argument(
+        "--strict", action="store_true", help="exit 1 when some task or backend row failed"
+    )
     sw.set_defaults(func=cmd_sweep)
     rt = sub.add_parser(
         "realtime",

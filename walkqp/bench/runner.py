@@ -8,6 +8,7 @@ go through the journal (:mod:`walkqp.bench.journal`) into ``windows.csv`` and
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import pandas as pd
 from walkqp.bench.export import footsteps_table, windows_table
 from walkqp.bench.files import OutputWriteError, write_csv, write_text
 from walkqp.bench.journal import Journal
+from walkqp.bench.metrics import TOLERANCES
 from walkqp.bench.plan import RunConfig, expand
 from walkqp.bench.replay import replay
 from walkqp.bench.rollouts import closed_loop
@@ -91,7 +93,10 @@ def run_scenario(
     df = df.sort_values(
         ["backend", "variant", "settings", "budget", "window"], kind="stable"
     ).reset_index(drop=True)
-    summary = summarize(df, cfg.time_limit)
+    # the shifted geometric mean counts a failed window at the time limit; without one, at
+    # qpbenchmark's runtime tolerance (10 s)
+    counted = cfg.time_limit if math.isfinite(cfg.time_limit) else TOLERANCES["default"].runtime
+    summary = summarize(df, counted)
     write_csv(folder / "windows.csv", df)
     write_csv(folder / "summary.csv", summary)
     journal.path.unlink(missing_ok=True)

@@ -10,6 +10,7 @@ harness times every ``solve`` call itself (``harness_s``, see
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from walkqp import backends
@@ -23,7 +24,7 @@ from walkqp.mpc.qp import WindowQP
 class _InProcess:
     """Runs an adapter in this process, each solve timed by the harness clock, GC off."""
 
-    def __init__(self, combo: Combination, time_limit: float) -> None:
+    def __init__(self, combo: Combination, time_limit: float | None) -> None:
         extra = dict(combo.extra)
         spec = extra.pop("callable", None) or combo.backend
         self.adapter = backends.make_adapter(spec, combo.variant, combo.settings, time_limit, extra)
@@ -64,12 +65,15 @@ def open_adapter(
     window of the combination becomes a failed ``status="error"`` row saying
     why, and the run goes on with the other combinations.
     """
+    # no limit (--time-limit none) is None to the adapters: no solver limit of their own,
+    # the worker's watchdog at walkqp.backends.isolation.DEFAULT_TIME_LIMIT
+    limit = cfg.time_limit if math.isfinite(cfg.time_limit) else None
     try:
         if cpus is None and cfg.jobs <= 1 and (not cfg.isolate or combo.backend == "walkqp"):
-            return _InProcess(combo, cfg.time_limit)
+            return _InProcess(combo, limit)
         if not cfg.isolate and cpus is not None:
-            return _InProcess(combo, cfg.time_limit)
-        return _Isolated(combo, cfg.time_limit, cpus or affinity)
+            return _InProcess(combo, limit)
+        return _Isolated(combo, limit, cpus or affinity)
     except Exception as exc:  # noqa: BLE001 - a user factory can raise anything
         return _Unbuildable(f"adapter could not be built: {type(exc).__name__}: {exc}")
 
@@ -102,7 +106,9 @@ class _Isolated:
     times exceed the repeat budget or a solve fails.
     """
 
-    def __init__(self, combo: Combination, time_limit: float, cpus: set[int] | None = None) -> None:
+    def __init__(
+        self, combo: Combination, time_limit: float | None, cpus: set[int] | None = None
+    ) -> None:
         from walkqp.backends.isolation import IsolatedAdapter
 
         extra = dict(combo.extra)
