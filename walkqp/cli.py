@@ -183,7 +183,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     phase, done = "start", []
     limits = {sc.name: scenario_time_limit(args.time_limit, sc) for sc in scenarios}
     try:
-        write_environment(out, replace(cfg, time_limit=_limits_record(limits)), sset)
+        budget = cfg.repeat_budget_s if math.isfinite(cfg.repeat_budget_s) else None
+        env_cfg = replace(cfg, time_limit=_limits_record(limits), repeat_budget_s=budget)
+        write_environment(out, env_cfg, sset)
         for sc in scenarios:
             phase = sc.name
             t1 = time.perf_counter()

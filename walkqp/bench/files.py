@@ -71,3 +71,24 @@ def write_csv(path: str | Path, df: pd.DataFrame) -> Path:
 def write_parquet(path: str | Path, df: pd.DataFrame) -> Path:
     """Write a DataFrame as Parquet (pyarrow) atomically."""
     return atomic_write(path, lambda p: df.to_parquet(p, engine="pyarrow", index=False))
+
+
+#: columns of the tables a run writes that hold text (an empty cell reads as NaN):
+#: read as such, not guessed per chunk (pandas' DtypeWarning on a column that is
+#: empty in one chunk and text in another, e.g. ``reason``)
+TEXT_COLUMNS = (
+    "scenario", "backend", "variant", "settings", "status", "mode", "reason", "time_flag",
+    "budget", "budget_enforced", "applied", "failed_rule", "formulation", "support", "side",
+    "failure_reason",
+)  # fmt: skip
+
+
+def read_csv(path: str | Path, **kwargs: object) -> pd.DataFrame:
+    """``pandas.read_csv`` with the text columns (:data:`TEXT_COLUMNS`) read as text.
+
+    The header is read first so that only the columns the file has get a dtype.
+    """
+    header = pd.read_csv(path, nrows=0, **{k: v for k, v in kwargs.items() if k == "sep"})
+    dtype = {c: "object" for c in TEXT_COLUMNS if c in header.columns}
+    dtype.update(kwargs.pop("dtype", None) or {})  # type: ignore[call-overload]
+    return pd.read_csv(path, dtype=dtype, **kwargs)  # type: ignore[arg-type]

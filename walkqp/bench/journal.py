@@ -17,9 +17,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
-
-from walkqp.bench.files import OutputWriteError
+from walkqp.bench.files import OutputWriteError, read_csv
 from walkqp.bench.rows import COLUMNS
 
 
@@ -32,9 +30,9 @@ class Journal:
         self.rows: list[dict[str, Any]] = []
         if resume and path.exists() and path.stat().st_size > 0:
             try:
-                old = pd.read_csv(path)
+                old = read_csv(path)
             except Exception:  # noqa: BLE001 - a torn last line: keep what parses
-                old = pd.read_csv(path, on_bad_lines="skip", engine="python")
+                old = read_csv(path, on_bad_lines="skip", engine="python")
             old = old.dropna(subset=["window"])
             self.rows = old.to_dict("records")
             self.done = {

@@ -26,8 +26,9 @@ from walkqp.backends.harness import (
     time_flag,
 )
 from walkqp.bench.budgeted import BUDGET_COLUMNS, BUDGET_DEFAULTS
-from walkqp.bench.metrics import evaluate
+from walkqp.bench.metrics import TOLERANCES, evaluate
 from walkqp.bench.plan import Combination
+from walkqp.bench.reasons import explain
 from walkqp.mpc.qp import WindowQP
 
 COLUMNS = [
@@ -64,6 +65,8 @@ COLUMNS = [
     "time_flag",
     # real-time budgets (walkqp.bench.budgeted): what the controller applied
     *BUDGET_COLUMNS,
+    # why a failed row failed: one of walkqp.bench.reasons.RULES ("" for a success)
+    "failed_rule",
 ]
 
 
@@ -117,7 +120,11 @@ def make_row(
     A solve whose median time ``median_r max(solve_s_r, harness_s_r)`` over
     the repeats r exceeds ``time_limit`` is not a success (qpbenchmark's
     runtime rule), even if the backend found the solution: its status becomes
-    ``time_limit`` and the reason says how long it took and by which clock.
+    ``time_limit`` and the reason says how long it took and by which clock
+    (``failed_rule`` ``harness clock`` when the adapter's own median
+    ``solve_s`` was within the limit, else ``time limit``).  Every failed row
+    gets its ``failed_rule`` and a ``reason`` with the measured value and the
+    threshold (:mod:`walkqp.bench.reasons`).
     ``harness_s`` is the median of the harness clock; ``time_flag`` is
     :func:`walkqp.backends.harness.time_flag` of the medians of the adapter's
     own account (:func:`~walkqp.backends.harness.claimed_time`) and of the
@@ -133,7 +140,6 @@ def make_row(
     """
     out = outs[-1]
     m = evaluate(qp, out, ref_x, settings_profile=combo.settings) if out.x is not None else None
-    reason = "; ".join(r for r in (out.reason, note) if r)
     times = [o.solve_s for o in outs]
     status, success = out.status, bool(m.success) if m is not None else False
     t_med = median_finite(times)
@@ -142,16 +148,14 @@ def make_row(
     flag = time_flag(
         median_finite([claimed_time(o) for o in outs]), median_finite([busy_time(o) for o in outs])
     )
+    over, by_harness = "", False
     if out.found and math.isfinite(t_lim) and t_lim > time_limit:
-        clock = "" if t_lim == t_med else ", by the harness clock"
-        reason = "; ".join(
-            r
-            for r in (
-                f"solved in {t_lim:.3g} s{clock}, over the {time_limit:g} s time limit ({status})",
-                reason,
-            )
-            if r
-        )
+        by_harness = not t_med > time_limit  # the adapter's own solve_s was within the limit
+        own = f"its own solve_s {t_med:.3g} s" if math.isfinite(t_med) else "no solve_s of its own"
+        clock = f", by the harness clock ({own})" if by_harness else ""
+        over = f"solved in {t_lim:.3g} s{clock}, over the {time_limit:g} s time limit ({status})"
+    rule, reason = failure_text(combo, out, m, success and not over, over, by_harness, note)
+    if over:
         status, success = "time_limit", False
     return {
         "scenario": sc_name,
@@ -188,7 +192,35 @@ def make_row(
         "harness_s": h_med,
         "time_flag": flag,
         **{**BUDGET_DEFAULTS, **(budget_fields or {})},
+        "failed_rule": rule,
     }
+
+
+def failure_text(
+    combo: Combination,
+    out: Any,
+    m: Any,
+    success: bool,
+    over: str,
+    by_harness: bool,
+    note: str,
+) -> tuple[str, str]:
+    """``(failed_rule, reason)`` of a row (:func:`walkqp.bench.reasons.explain`).
+
+    A successful row has no rule and keeps the backend's text and the note; a
+    failed one says which rule failed, by how much, then the backend's own
+    text where it adds something, then the note.
+    """
+    if success:
+        return "", "; ".join(r for r in (out.reason, note) if r)
+    tol = TOLERANCES.get(combo.settings, TOLERANCES["default"])
+    found = bool(out.found and out.x is not None)
+    rule, why = explain(
+        out.status, found, m, tol, combo.settings,
+        over_limit=over, by_harness=by_harness, backend_reason=out.reason,
+    )  # fmt: skip
+    extra = out.reason if out.reason and out.reason not in why else ""
+    return rule, "; ".join(r for r in (why, extra, note) if r)
 
 
 def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:

@@ -19,6 +19,7 @@ from walkqp.bench.files import OutputWriteError, write_csv, write_text
 from walkqp.bench.journal import Journal
 from walkqp.bench.metrics import TOLERANCES
 from walkqp.bench.plan import RunConfig, expand
+from walkqp.bench.reasons import failure_notes
 from walkqp.bench.replay import replay
 from walkqp.bench.rollouts import closed_loop
 from walkqp.bench.rows import COLUMNS, summarize
@@ -100,14 +101,8 @@ def run_scenario(
     write_csv(folder / "windows.csv", df)
     write_csv(folder / "summary.csv", summary)
     journal.path.unlink(missing_ok=True)
-    for (b, v, s, bud), g in df.groupby(["backend", "variant", "settings", "budget"], sort=False):
-        bad = g[~g["success"].astype(bool)]
-        if len(bad):
-            first = bad.iloc[0]
-            budget = f", budget {bud}" if bud != "none" else ""
-            messages.append(
-                f"{sc.name}: {b} ({v}, {s}{budget}) failed on {len(bad)} of {len(g)} windows, first window {int(first['window'])}: {first['status']} {first['reason']}".rstrip()
-            )
+    messages += failure_notes(df, sc.name)  # grouped by the rule the rows failed
+    for (b, v, s, _), g in df.groupby(["backend", "variant", "settings", "budget"], sort=False):
         flag = g["time_flag"]  # "" or NaN (a resumed journal's empty cell): not flagged
         flagged = g[flag.notna() & (flag.astype(str) != "")]
         if len(flagged):

@@ -9,7 +9,8 @@ For each settings profile of a scenario's ``windows.csv``:
 * walkqp's entry ``W``: its ``guess`` variant (the paper's hot start), else
   its ``cold`` one (``oracle`` and ``floor`` start from the known answer and
   are no solver a controller could run);
-* the ratio ``median(W) / median(F)`` with its spread
+* the line names the faster of the two first, then the other, each with
+  its median, then the ratio ``median(W) / median(F)`` with its spread
   (:func:`walkqp.report.spread.ratio`: min-max over the timed rounds when both
   ran in the same rounds, else a 95 % bootstrap interval over the windows).
 """
@@ -52,15 +53,20 @@ def headline(windows: pd.DataFrame | None) -> list[str]:
         best = fastest(windows, settings=s)
         own = walkqp_entry(windows, s)
         if not best:
-            lines.append(f"  {s}: no backend other than walkqp solved enough windows to rank")
+            lines.append(f"  {s}: no backend but walkqp solved enough windows to rank")
             continue
-        text = f"  {s}: fastest other backend {best}"
         if not own:
-            lines.append(text + "; walkqp solved no window")
+            ran = (windows["backend"] == "walkqp").any()
+            what = "walkqp solved no window" if ran else "walkqp is not in this run"
+            lines.append(f"  {s}: fastest {best}; {what}")
             continue
         r = ratio(windows, own, best, settings=s)
         if not math.isfinite(r.value):
-            lines.append(text + f"; {own} against it: not computed")
+            lines.append(f"  {s}: fastest other than walkqp {best}; {own} / {best} not computed")
             continue
-        lines.append(text + f" ({_us(r.b)} median); {own} {_us(r.a)}, {own} / {best} = {r.text()}")
+        first, second = ((own, r.a), (best, r.b)) if r.value <= 1 else ((best, r.b), (own, r.a))
+        lines.append(
+            f"  {s}: fastest {first[0]} ({_us(first[1])}), then {second[0]} ({_us(second[1])}); "
+            f"{own} / {best} = {r.text()}"
+        )
     return ["headline (median solve time of successful windows):", *lines] if lines else []

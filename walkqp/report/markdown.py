@@ -197,11 +197,29 @@ def header_lines(env: dict[str, Any], env_problem: str) -> list[str]:
         f"- Python {get('python')}, numpy {get('numpy')}, BLAS {get('blas')}",
         f"- solvers: {sv}",
         f"- settings profiles: {st}",
-        f"- repeats per window: {get('repeat')} (within a {get('repeat_budget_s')} s budget); mode: {get('mode')}; "
-        f"time limit: {get('time_limit')} s; backends run at once: {get('jobs')}",
+        f"- repeats per window: {get('repeat')} (within a {_seconds(env.get('repeat_budget_s'))} budget); mode: {get('mode')}; "
+        f"time limit: {_limit_text(env.get('time_limit', 'unknown'))}; backends run at once: {get('jobs')}",
     ]
     if env.get("machine_note"):
         lines.append(f"- machine: {env['machine_note']}")
     cores = env.get("cores")
     lines += ["", TIMING_NOTE.format(cores=cores if cores not in (None, "") else "shared"), ""]
     return lines
+
+
+def _seconds(value: Any) -> str:
+    """``"0.02 s"``; ``none`` for None or an infinite value (no limit)."""
+    if value is None:
+        return "none"
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    return f"{v:g} s" if math.isfinite(v) else "none"
+
+
+def _limit_text(value: Any) -> str:
+    """environment.json's time limit: seconds, None (no limit), or one per scenario."""
+    if isinstance(value, dict):
+        return ", ".join(f"{k} {_seconds(v)}" for k, v in value.items())
+    return _seconds(value)

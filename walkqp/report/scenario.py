@@ -151,18 +151,30 @@ def _scenario_report(
     if windows is not None:
         fails = windows[~windows["success"]]
         if len(fails):
-            doc.add("### Failed windows", "")
+            doc.add(
+                "### Failed windows",
+                "",
+                "Each failed row's `failed_rule` names the check it failed and its `reason` the "
+                "measured value against the settings profile's threshold (`walkqp.bench.reasons`).",
+                "",
+            )
             body = []
             for (b, v, s), g in fails.groupby(["backend", "variant", "settings"], sort=False):
                 statuses = ", ".join(
                     f"{k} x{c}" for k, c in g["status"].astype(str).value_counts().items()
                 )
+                rule = g["failed_rule"] if "failed_rule" in g else pd.Series("", index=g.index)
+                rule = rule.where(rule.notna() & (rule.astype(str) != ""), "unexplained")
+                rules = ", ".join(f"{k} x{c}" for k, c in rule.astype(str).value_counts().items())
                 reasons = [str(r) for r in g["reason"] if isinstance(r, str) and r.strip()]
-                body.append(
-                    [f"{b}/{v}", s, len(g), statuses, (reasons[0][:100] if reasons else "-")]
-                )
+                first = reasons[0][:100] if reasons else "-"
+                body.append([f"{b}/{v}", s, len(g), statuses, rules, first])
             doc.add(
-                md_table(["entry", "settings", "windows", "status", "first reason"], body, "llrll"),
+                md_table(
+                    ["entry", "settings", "windows", "status", "rule", "first reason"],
+                    body,
+                    "llrlll",
+                ),
                 "",
             )
 

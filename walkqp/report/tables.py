@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from walkqp.bench.files import read_csv
 from walkqp.bench.rows import step_statistics
 from walkqp.mpc.closedloop import TRAJECTORY_COLUMNS
 
@@ -122,7 +123,7 @@ def read_table(path: Path, columns: Sequence[str] = ()) -> tuple[pd.DataFrame | 
     if not path.is_file():
         return None, f"{path.name} is missing"
     try:
-        df = pd.read_csv(path)
+        df = read_csv(path)
     except Exception as exc:  # noqa: BLE001 - any parse error is reported, not raised
         return None, f"{path.name} cannot be parsed ({type(exc).__name__}: {exc})"
     missing = [c for c in columns if c not in df.columns]

@@ -26,8 +26,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from urllib.parse import unquote
 
-import pandas as pd
-
+from walkqp.bench.files import read_csv
 from walkqp.report.tables import (
     PAPER_DIR,
     STEP_COLUMNS,
@@ -84,7 +83,7 @@ def check_csv(path: Path, columns: Sequence[str], shown: str) -> list[str]:
     if not path.is_file():
         return [f"{shown}: missing"]
     try:
-        df = pd.read_csv(path)
+        df = read_csv(path)
     except Exception as exc:  # noqa: BLE001
         return [f"{shown}: cannot be parsed ({type(exc).__name__}: {exc})"]
     out = []
