@@ -25,7 +25,7 @@ from walkqp.backends.harness import (
     time_flag,
     timed_solve,
 )
-from walkqp.cli import main
+from walkqp.cli import EXIT_UNTRUSTED_CLOCK, main
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -157,7 +157,7 @@ def test_a_lying_adapter_fails_the_time_limit_and_is_flagged(tmp_path, monkeypat
     )
     out = tmp_path / "res"
     code = main(run_args(scen, sset, out, "--time-limit", "0.2", "--windows", "0:2"))
-    assert code == 1
+    assert code == EXIT_UNTRUSTED_CLOCK  # the liar's times cannot be trusted
     df = pd.read_csv(out / "tiny" / "windows.csv")
     df["time_flag"] = df["time_flag"].astype(object).fillna("")
     by = {b: g for b, g in df.groupby("backend")}
@@ -169,8 +169,10 @@ def test_a_lying_adapter_fails_the_time_limit_and_is_flagged(tmp_path, monkeypat
     assert (liar["time_median_s"] == 1e-5).all() and (liar["harness_s"] >= 0.3).all()
     assert set(liar["time_flag"]) == {FLAG_BELOW_HARNESS}
     assert liar["reason"].str.contains("by the harness clock").all()
-    # slow but honest: the same time-limit failure, no flag
+    assert set(liar["failed_rule"]) == {"harness clock"}
+    # slow but honest: the same time-limit failure, by its own clock too, no flag
     assert set(slow["status"]) == {"time_limit"} and set(slow["time_flag"]) == {""}
+    assert set(slow["failed_rule"]) == {"time limit"}
     # honest backends, in a worker and in process, are neither failed nor flagged, and the
     # harness saw at least their solve
     for honest in (by["quadprog"], by["walkqp"]):
@@ -248,8 +250,9 @@ BAD_FLAGS = [
     (["--time-limit", "-1"], "--time-limit: must be a finite number of seconds > 0"),
     (["--time-limit", "0"], "--time-limit: must be a finite number"),
     (["--time-limit", "nan"], "--time-limit: must be a finite number"),
-    (["--time-limit", "inf"], "--time-limit: must be a finite number"),
-    (["--time-limit", "fast"], "--time-limit: expected a number of seconds, got 'fast'"),
+    (["--time-limit", "fast"], "--time-limit: expected a number of seconds or 'none', got 'fast'"),
+    (["--give-up-after", "-1"], "--give-up-after: must be at least 0 (0: never give up), got -1"),
+    (["--repeat-budget", "0"], "--repeat-budget: must be a finite number of seconds > 0"),
     (["--jobs", "0"], "--jobs: must be at least 1, got 0"),
     (["--settings", "ultra"], "unknown settings profile 'ultra'"),
     (["--settings", ","], "--settings ',': no profile given"),
@@ -352,13 +355,13 @@ def test_an_adapter_whose_factory_raises_is_failed_rows_not_a_traceback(tmp_path
         tmp_path, QUADPROG + '[[solver]]\nbackend = "mine"\ncallable = "builtins:int"\n'
     )
     out = tmp_path / "res"
-    assert main(run_args(scen := tiny_scenario(tmp_path), sset, out, "--windows", "0:2")) == 1
+    assert main(run_args(scen := tiny_scenario(tmp_path), sset, out, "--windows", "0:2")) == 0
     df = pd.read_csv(out / scen.stem / "windows.csv")
     mine = df[df["backend"] == "mine"]
     assert len(mine) == 2 and set(mine["status"]) == {"error"}
     assert mine["reason"].str.contains("adapter could not be built: TypeError").all()
     assert df[df["backend"] == "quadprog"]["success"].all()
-    assert "mine (cold, high_accuracy) failed on 2 of 2 windows" in capsys.readouterr().err
+    assert "crash on 2 rows: mine (cold, high_accuracy) 2 of 2" in capsys.readouterr().err
 
 
 def test_quick_keeps_to_the_windows_a_short_scenario_has(tmp_path):
@@ -385,7 +388,13 @@ def test_help_says_what_the_tool_does_and_shows_the_common_commands(capsys, argv
         "walkqp-bench --quick --scenario all --solvers quick",
     ):
         assert cmd in text
-    for code in ("0  everything ran", "1  the run finished", "2  bad input", "3  an output file"):
+    for code in (
+        "0  the run completed",
+        "1  --strict only",
+        "2  bad input",
+        "3  an output file",
+        "4  the run completed but its timings cannot be trusted",
+    ):
         assert code in text
 
 
@@ -529,7 +538,7 @@ def test_give_up_after_k_windows_over_the_time_limit(tmp_path, monkeypatch):
     out = tmp_path / "res"
     args = run_args(scen, sset, out, "--time-limit", "0.2", "--windows", "0:3")
     code = main([*args, "--give-up-after", "1"])
-    assert code == 1
+    assert code == 0  # a documented limit stopped the rows: recorded, the run completed
     df = pd.read_csv(out / "tiny" / "windows.csv").sort_values("window")
     slow = df[df["backend"] == "fake_slow"]
     assert slow["status"].tolist() == ["time_limit", "skipped", "skipped"]

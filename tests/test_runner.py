@@ -22,8 +22,17 @@ def tiny_scenario(tmp_path: Path, base: str = "perturbed", windows: int = 6, pus
     return p
 
 
+#: the run options the tests were written for, pinned (the plain command's defaults follow the
+#: scenario and the machine: tests/test_first_command.py): one job, a 1 s limit that a loaded
+#: test machine does not reach, never giving up, a 10 ms repeat budget
+PINNED = ["--jobs", "1", "--time-limit", "1", "--give-up-after", "0", "--repeat-budget", "0.01"]
+
+
 def bench_args(scen: Path, sset: Path, *extra: str) -> list[str]:
-    """``walkqp-bench`` arguments of a one-repeat test run without progress bar or report."""
+    """``walkqp-bench`` arguments of a one-repeat test run without progress bar or report.
+
+    :data:`PINNED` come first, so that ``extra`` overrides them (argparse keeps the last).
+    """
     return [
         "--scenario",
         str(scen),
@@ -33,6 +42,7 @@ def bench_args(scen: Path, sset: Path, *extra: str) -> list[str]:
         "1",
         "--no-progress",
         "--no-report",
+        *PINNED,
         *extra,
     ]
 
@@ -85,7 +95,7 @@ def test_faulty_backends_are_failed_rows_and_the_run_completes(tmp_path, capsys,
     code = main(
         bench_args(scen, sset, "--time-limit", "0.5", "--windows", "0:2", "--out", str(out))
     )
-    assert code == 1
+    assert code == 0  # failed rows are results: the run completed
     df = pd.read_csv(out / "tiny" / "windows.csv")
     assert len(df) == 8  # 4 backends x 2 windows, nothing lost
     by = {b: g for b, g in df.groupby("backend")}
@@ -102,8 +112,16 @@ def test_faulty_backends_are_failed_rows_and_the_run_completes(tmp_path, capsys,
     summary = pd.read_csv(out / "tiny" / "summary.csv")
     assert set(summary["backend"]) == {"quadprog", "fake_raise", "fake_nan", "fake_hang"}
     assert not (out / "tiny" / "windows.partial.csv").exists()
+    rules = {b: set(g["failed_rule"]) for b, g in by.items() if b.startswith("fake")}
+    assert rules == {
+        "fake_raise": {"crash"},
+        "fake_nan": {"no answer"},
+        "fake_hang": {"time limit"},
+    }
+    assert by["fake_nan"]["reason"].str.contains("residuals not computable").all()
     err = capsys.readouterr().err
-    assert "fake_hang" in err and "timeout" in err
+    assert "time limit on 2 rows: fake_hang (cold, high_accuracy) 2 of 2" in err
+    assert "timeout" in err
 
 
 def test_unknown_names_are_refused_with_the_valid_ones(tmp_path, capsys):

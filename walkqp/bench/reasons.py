@@ -16,7 +16,8 @@ order (:func:`explain`); its ``rule`` column holds the cause's name (one of
     run's limit (qpbenchmark's runtime rule, by the adapter's clock).
 ``harness clock``
     as ``time limit``, but only by the harness's clock: the adapter's own
-    ``solve_s`` was within the limit (:mod:`walkqp.backends.harness`).
+    account of the call (``max(wall_s, solve_s + build_s)``) was within the
+    limit (:mod:`walkqp.backends.harness`).
 ``no answer``
     no usable ``x`` (``found`` False: infeasible, iteration limit, non-finite
     entries, ...): the residuals cannot be computed; ``primal_residual``,

@@ -121,8 +121,9 @@ def make_row(
     the repeats r exceeds ``time_limit`` is not a success (qpbenchmark's
     runtime rule), even if the backend found the solution: its status becomes
     ``time_limit`` and the reason says how long it took and by which clock
-    (``failed_rule`` ``harness clock`` when the adapter's own median
-    ``solve_s`` was within the limit, else ``time limit``).  Every failed row
+    (``failed_rule`` ``harness clock`` when the adapter's own account of the
+    call, :func:`~walkqp.backends.harness.claimed_time`, was within the
+    limit, else ``time limit``).  Every failed row
     gets its ``failed_rule`` and a ``reason`` with the measured value and the
     threshold (:mod:`walkqp.bench.reasons`).
     ``harness_s`` is the median of the harness clock; ``time_flag`` is
@@ -145,13 +146,13 @@ def make_row(
     t_med = median_finite(times)
     h_med = median_finite([getattr(o, "harness_s", math.nan) for o in outs])
     t_lim = median_finite([limit_time(o) for o in outs])
-    flag = time_flag(
-        median_finite([claimed_time(o) for o in outs]), median_finite([busy_time(o) for o in outs])
-    )
+    claimed = median_finite([claimed_time(o) for o in outs])
+    flag = time_flag(claimed, median_finite([busy_time(o) for o in outs]))
     over, by_harness = "", False
     if out.found and math.isfinite(t_lim) and t_lim > time_limit:
-        by_harness = not t_med > time_limit  # the adapter's own solve_s was within the limit
-        own = f"its own solve_s {t_med:.3g} s" if math.isfinite(t_med) else "no solve_s of its own"
+        # over by the harness clock only: the adapter's own account of the call is within it
+        by_harness = not claimed > time_limit
+        own = f"its own account {claimed:.3g} s" if claimed > 0 else "no time of its own"
         clock = f", by the harness clock ({own})" if by_harness else ""
         over = f"solved in {t_lim:.3g} s{clock}, over the {time_limit:g} s time limit ({status})"
     rule, reason = failure_text(combo, out, m, success and not over, over, by_harness, note)
