@@ -153,6 +153,8 @@ def explain(
     if metrics is None or not metrics.found:
         if metrics is None:
             what = "no solution returned, residuals not computable"
+        elif status == "non_finite":
+            what = "residuals not computable from a non-finite x"
         elif found:
             what = "x is not a finite vector of the window's size, residuals not computable"
         else:
