@@ -204,3 +204,43 @@ class _CommitCounter(_Fake):
 
 def commit_counting(variant, settings):
     return _CommitCounter(variant, settings)
+
+
+class _Sloppy(_Liar):
+    """Solves with quadprog, then spoils the answer as ``settings["fault"]`` says.
+
+    ``"zmp"``: x moved by 1e-6 across the most active ZMP row (``G_i x - h_i``
+    becomes 1e-6 or more, multipliers kept: the KKT rule fails on the ZMP
+    rows); ``"objective"``: the exact solution (quadprog) of the window with
+    ``q`` shifted by 1e-3 ``max(1, |q|_inf)``, so feasible but not optimal,
+    multipliers dropped: the rule without multipliers fails on the objective
+    against the reference.
+    """
+
+    def __init__(self, variant, settings):
+        super().__init__(variant, settings)
+        self.fault = settings.get("fault", "zmp")
+        self.backend = f"fake_{self.fault}"
+
+    def solve(self, qp, previous, previous_qp):
+        out = self.inner.solve(qp, previous, previous_qp)
+        G, h = np.asarray(qp.G, dtype=float), np.asarray(qp.h, dtype=float)
+        if self.fault == "zmp":
+            i = int(np.argmax(out.z))
+            out.x = out.x + 1e-6 * G[i] / float(G[i] @ G[i])  # G_i dx = 1e-6
+            return out
+        import quadprog
+
+        P = qp.P.toarray() if hasattr(qp.P, "toarray") else np.asarray(qp.P, dtype=float)
+        q = np.asarray(qp.q, dtype=float)
+        q = q + 1e-3 * max(1.0, float(np.abs(q).max()))
+        A = np.asarray(qp.A, dtype=float).reshape(-1, qp.n_vars) if qp.n_eq else None
+        C = -G if A is None else np.vstack([A, -G])
+        b = -h if A is None else np.concatenate([np.asarray(qp.b, dtype=float), -h])
+        out.x = quadprog.solve_qp(P, -q, C.T, b, qp.n_eq)[0]
+        out.y = out.z = None
+        return out
+
+
+def sloppy(variant, settings):
+    return _Sloppy(variant, settings)
