@@ -14,13 +14,16 @@ $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 	bash native/qpoases_shim/install.sh $(BIN)/python
 	touch $(STAMP)
 
-# walkqp-bench exits 1 when some backend failed some window (a recorded row, expected
-# e.g. for first-order solvers at 1e-9 tolerances): the job itself succeeded.
-OK1 = || [ $$? -eq 1 ]
-
-# The full run: the five paper scenarios, each solve limited to 20 ms (the control
-# period of the constant and variable schemes: a slower solve is of no use to this
-# controller; backends with a time limit of their own stop there), the solver set's
+# walkqp-bench exits 0 when the run completed, failed rows included (they are results,
+# each with its reason; --strict would make them exit 1), 4 when a backend's own times
+# were far below the harness clock (the timings cannot be trusted), 2 / 3 bad input /
+# a write failure: every non-zero status stops make.
+#
+# The full run: the five paper scenarios with the plain command's defaults (walkqp-bench
+# --help), except the time limit: every solve limited to 20 ms (the control period of the
+# constant and variable schemes: a slower solve is of no use to this controller; backends
+# with a time limit of their own stop there), fast sampling included, as in the committed
+# results (its own default would be its 5 ms control period), the solver set's
 # timed backends in pinned rounds (fresh worker processes each round, the rounds spread
 # over each scenario's run), the others two combinations at once, each in its own worker
 # process free to use both cores, between the rounds.  A combination over the limit on
@@ -28,18 +31,21 @@ OK1 = || [ $$? -eq 1 ]
 # rows say so, status skipped): ECOS and QTQP have no time limit of their own and take
 # 60-80 ms a window.  A window is solved up to 5 times, until its solves add up to more
 # than 5 ms (--repeat-budget 0.005: a solve under 1.25 ms keeps its 5 repeats).
+# These are the defaults, --jobs one per available core (2 here).
 # The wall time of the committed run is in results/README.md.
 bench: $(STAMP)
-	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --give-up-after 30 --repeat-budget 0.005 --jobs 2 --out results $(OK1)
+	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --out results
 
 quick: $(STAMP)
-	$(BIN)/walkqp-bench --scenario all --quick --solvers quick --out results-quick $(OK1)
+	$(BIN)/walkqp-bench --scenario all --quick --solvers quick --out results-quick
 
+# closed loop: a 1 s limit, as in the committed results/closed-loop (with the 20 ms default,
+# backends with a limit of their own would stop there and end their rollouts)
 closed-loop: $(STAMP)
-	$(BIN)/walkqp-bench --scenario perturbed --mode closed-loop --solvers default --repeat 1 --out results/closed-loop $(OK1)
+	$(BIN)/walkqp-bench --scenario perturbed --mode closed-loop --solvers default --repeat 1 --time-limit 1 --out results/closed-loop
 
 scale: $(STAMP)
-	$(BIN)/walkqp-bench scale --solvers quick --n 16,25,50,75,100,150,200 --windows 20 --out results $(OK1)
+	$(BIN)/walkqp-bench scale --solvers quick --n 16,25,50,75,100,150,200 --windows 20 --out results
 
 # The push-recovery sweep (sweeps/push-recovery.toml: 8 directions x 5 magnitudes x 3 gait
 # instants, 360 tasks) on a Dask LocalCluster, one single-threaded worker process per core:
@@ -47,7 +53,7 @@ scale: $(STAMP)
 # (8 x 10 x 3, the paper's solver set) is sweeps/push-recovery-dense.toml: about 75 CPU-minutes,
 # for a cluster (README, "Sweeps").  Results in results/sweep/push-recovery/.
 sweep: $(STAMP)
-	$(BIN)/walkqp-bench sweep push-recovery --out results $(OK1)
+	$(BIN)/walkqp-bench sweep push-recovery --out results
 
 # Real-time budgets in closed loop: every budget-capable backend x iteration budgets
 # 1, 2, 3, 5, 10, unlimited x perturbed, push-strong, variable-perturbed, two processes.

@@ -320,3 +320,18 @@ def test_a_quick_run_prints_no_warning_and_dashes_for_missing_numbers(
     head = text[text.index("headline") :]
     assert "high_accuracy: fastest walkqp/guess" in head and "quadprog/cold" in head
     assert "walkqp/guess / quadprog/cold = " in head
+
+
+def test_the_results_checker_refuses_a_failed_row_without_reason(tmp_path):
+    from walkqp.report.verify import check_reasons
+
+    path = tmp_path / "windows.csv"
+    rows = {"window": [0, 1, 2], "backend": ["a", "b", "b"], "success": [True, False, False]}
+    pd.DataFrame({**rows, "reason": ["", "duality gap 2e-06 > 1e-09 (high_accuracy)", ""]}).to_csv(
+        path, index=False
+    )
+    assert check_reasons(path, "s/windows.csv") == [
+        "s/windows.csv: 1 failed row(s) without a reason, first b window 2"
+    ]
+    pd.DataFrame({**rows, "reason": ["", "x", "y"]}).to_csv(path, index=False)
+    assert check_reasons(path, "s/windows.csv") == []

@@ -303,8 +303,10 @@ def test_scenario_report_contents(run: Path) -> None:
         "### Closed-loop rollouts" in perturbed
         and "| daqp | cold | high_accuracy | fall | 7 |" in perturbed
     )
-    # the failed daqp window (default profile) is listed
-    assert "| daqp/cold | default | 1 | max_iter x1 | iteration limit reached |" in text
+    # the failed daqp window (default profile) is listed, with its rule (a table without the
+    # failed_rule column, as an older run wrote: unexplained)
+    row = "| daqp/cold | default | 1 | max_iter x1 | unexplained x1 | iteration limit reached |"
+    assert row in text
 
 
 def test_ranked_summary_ignores_oracle_and_failing_entries() -> None:

@@ -6,7 +6,7 @@ Checks
 - every scenario folder (a sub-folder other than ``paper/`` holding a table,
   a scenario file or a report) has ``windows.csv`` and ``summary.csv`` that
   parse with pandas, hold every contract column and at least one row, and a
-  ``report.md``;
+  ``report.md``; every failed row of ``windows.csv`` has a ``reason``;
 - every figure a report links (``![..](path)``: the scenario reports,
   ``paper/report.md`` and ``README.md``) exists, is non-empty, starts with the
   PNG signature and loads with :func:`matplotlib.image.imread`;
@@ -33,6 +33,7 @@ from walkqp.report.tables import (
     STEP_SUMMARY_COLUMNS,
     SUMMARY_COLUMNS,
     WINDOWS_COLUMNS,
+    bool_column,
     discover_scenarios,
 )
 
@@ -95,6 +96,25 @@ def check_csv(path: Path, columns: Sequence[str], shown: str) -> list[str]:
     return out
 
 
+def check_reasons(path: Path, shown: str) -> list[str]:
+    """Every failed row says why: a non-empty ``reason`` wherever ``success`` is False."""
+    try:
+        df = read_csv(path, usecols=lambda c: c in ("success", "reason", "window", "backend"))
+    except Exception:  # noqa: BLE001 - check_csv reports an unreadable table
+        return []
+    if "success" not in df or "reason" not in df:
+        return []
+    bad = df[~bool_column(df["success"])]
+    silent = bad[bad["reason"].isna() | (bad["reason"].astype(str).str.strip() == "")]
+    if silent.empty:
+        return []
+    first = silent.iloc[0]
+    return [
+        f"{shown}: {len(silent)} failed row(s) without a reason, first {first.get('backend', '?')} "
+        f"window {first.get('window', '?')}"
+    ]
+
+
 def check_markdown(root: Path, md_path: Path) -> list[str]:
     """Problems of the figures a markdown file links (paths relative to the file)."""
     shown_md = md_path.relative_to(root).as_posix()
@@ -145,6 +165,7 @@ def verify(root: str | Path) -> list[str]:
         problems += check_csv(
             d / "windows.csv", WINDOWS_COLUMNS + STEP_COLUMNS, f"{name}/windows.csv"
         )
+        problems += check_reasons(d / "windows.csv", f"{name}/windows.csv")
         problems += check_csv(
             d / "summary.csv", SUMMARY_COLUMNS + STEP_SUMMARY_COLUMNS, f"{name}/summary.csv"
         )
