@@ -142,6 +142,10 @@ CASES = [
      "solved in 0.5 s, by the harness clock; duality gap 2e-06 > 1e-09 (high_accuracy)"),
     ("infeasible", False, None, {}, "no answer",
      "no answer (infeasible); no solution returned, residuals not computable"),
+    ("failed", False, metrics(found=False, primal_residual=math.inf),
+     {"late": "stopped after 0.0515 s, over the 0.02 s time limit", "backend_reason": "kTimeLimit"},
+     "time limit", "stopped after 0.0515 s, over the 0.02 s time limit: no answer (failed): "
+     "kTimeLimit; the backend did not accept its last iterate, residuals not computed"),
     ("iteration_limit", False, metrics(found=False, primal_residual=math.inf), {}, "no answer",
      "no answer (iteration_limit); the backend did not accept its last iterate, residuals not computed"),
     ("optimal", True, metrics(primal_residual=3e-6, zmp_violation_m=3e-6), {}, "ZMP violation",

@@ -19,7 +19,7 @@ order (:func:`explain`); its ``rule`` column holds the cause's name (one of
     account of the call (``max(wall_s, solve_s + build_s)``) was within the
     limit (:mod:`walkqp.backends.harness`).
 ``no answer``
-    no usable ``x`` (``found`` False: infeasible, iteration limit, non-finite
+    no usable ``x`` within the time limit (over it, the rule is ``time limit``) (``found`` False: infeasible, iteration limit, non-finite
     entries, ...): the residuals cannot be computed; ``primal_residual``,
     ``dual_residual`` and ``duality_gap`` are ``inf`` and the reason says so.
 ``ZMP violation``, ``primal residual``
@@ -123,6 +123,7 @@ def explain(
     over_limit: str = "",
     by_harness: bool = False,
     backend_reason: str = "",
+    late: str = "",
 ) -> tuple[str, str]:
     """``(rule, reason)`` of a failed row (see the module docstring); ``("", "")`` if none.
 
@@ -137,6 +138,10 @@ def explain(
         (``"solved in 0.031 s, over the 0.02 s time limit"``), else ``""``.
     by_harness : the limit was exceeded only by the harness clock.
     backend_reason : the backend's own text (exception, status message).
+    late : for an outcome without a solution, the text saying it took longer
+        than the run's limit (``"stopped after 0.0515 s, over the 0.02 s time
+        limit"``), else ``""``: such a row's rule is ``time limit`` (a solver
+        stopped by its own time limit often reports a plain failure).
     """
     own = f": {backend_reason}" if backend_reason else ""
     if status in _CRASH:
@@ -159,6 +164,8 @@ def explain(
             what = "x is not a finite vector of the window's size, residuals not computable"
         else:
             what = "the backend did not accept its last iterate, residuals not computed"
+        if late:
+            return "time limit", f"{late}: no answer ({status}){own}; {what}"
         return "no answer", f"no answer ({status}){own}; {what}"
     if checks:
         return checks[0][0], "; ".join(t for _, t in checks)

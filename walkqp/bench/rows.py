@@ -155,7 +155,10 @@ def make_row(
         own = f"its own account {claimed:.3g} s" if claimed > 0 else "no time of its own"
         clock = f", by the harness clock ({own})" if by_harness else ""
         over = f"solved in {t_lim:.3g} s{clock}, over the {time_limit:g} s time limit ({status})"
-    rule, reason = failure_text(combo, out, m, success and not over, over, by_harness, note)
+    late = ""
+    if not out.found and math.isfinite(t_lim) and t_lim > time_limit:
+        late = f"stopped after {t_lim:.3g} s, over the {time_limit:g} s time limit"
+    rule, reason = failure_text(combo, out, m, success and not over, over, by_harness, note, late)
     if over:
         status, success = "time_limit", False
     return {
@@ -205,6 +208,7 @@ def failure_text(
     over: str,
     by_harness: bool,
     note: str,
+    late: str = "",
 ) -> tuple[str, str]:
     """``(failed_rule, reason)`` of a row (:func:`walkqp.bench.reasons.explain`).
 
@@ -218,7 +222,7 @@ def failure_text(
     found = bool(out.found and out.x is not None)
     rule, why = explain(
         out.status, found, m, tol, combo.settings,
-        over_limit=over, by_harness=by_harness, backend_reason=out.reason,
+        over_limit=over, by_harness=by_harness, backend_reason=out.reason, late=late,
     )  # fmt: skip
     extra = out.reason if out.reason and out.reason not in why else ""
     return rule, "; ".join(r for r in (why, extra, note) if r)
