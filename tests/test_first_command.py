@@ -339,3 +339,13 @@ def test_the_results_checker_refuses_a_failed_row_without_reason(tmp_path):
     ]
     pd.DataFrame({**rows, "reason": ["", "x", "y"]}).to_csv(path, index=False)
     assert check_reasons(path, "s/windows.csv") == []
+
+
+def test_an_optimal_status_without_a_solution_says_so():
+    from walkqp.backends.contract import SolveOutcome, sanitize_outcome
+
+    out = SolveOutcome.failure("optimal")
+    out = sanitize_outcome(out)
+    assert out.status == "failed" and out.reason == "status optimal without a found solution"
+    rule, text = explain(out.status, False, None, HIGH, "high_accuracy", backend_reason=out.reason)
+    assert rule == "no answer" and "status optimal without a found solution" in text

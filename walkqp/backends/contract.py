@@ -237,6 +237,7 @@ def sanitize_outcome(outcome: Any) -> SolveOutcome:
         outcome.reason = outcome.reason or "found without x"
     if not outcome.found and outcome.status == "optimal":
         outcome.status = "failed"
+        outcome.reason = outcome.reason or "status optimal without a found solution"
     if outcome.found and outcome.status != "optimal":
         outcome.status = "optimal"
     if outcome.n_active is None:
