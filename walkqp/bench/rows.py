@@ -224,6 +224,8 @@ def failure_text(
         out.status, found, m, tol, combo.settings,
         over_limit=over, by_harness=by_harness, backend_reason=out.reason, late=late,
     )  # fmt: skip
+    if not rule:  # every check passed yet no success: never silent (should not happen)
+        rule, why = "unexplained", f"not a success ({out.status}) though every check passed"
     extra = out.reason if out.reason and out.reason not in why else ""
     return rule, "; ".join(r for r in (why, extra, note) if r)
 
