@@ -8,6 +8,7 @@ go through the journal (:mod:`walkqp.bench.journal`) into ``windows.csv`` and
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -16,7 +17,9 @@ import pandas as pd
 from walkqp.bench.export import footsteps_table, windows_table
 from walkqp.bench.files import OutputWriteError, write_csv, write_text
 from walkqp.bench.journal import Journal
+from walkqp.bench.metrics import TOLERANCES
 from walkqp.bench.plan import RunConfig, expand
+from walkqp.bench.reasons import failure_notes
 from walkqp.bench.replay import replay
 from walkqp.bench.rollouts import closed_loop
 from walkqp.bench.rows import COLUMNS, summarize
@@ -91,18 +94,15 @@ def run_scenario(
     df = df.sort_values(
         ["backend", "variant", "settings", "budget", "window"], kind="stable"
     ).reset_index(drop=True)
-    summary = summarize(df, cfg.time_limit)
+    # the shifted geometric mean counts a failed window at the time limit; without one, at
+    # qpbenchmark's runtime tolerance (10 s)
+    counted = cfg.time_limit if math.isfinite(cfg.time_limit) else TOLERANCES["default"].runtime
+    summary = summarize(df, counted)
     write_csv(folder / "windows.csv", df)
     write_csv(folder / "summary.csv", summary)
     journal.path.unlink(missing_ok=True)
-    for (b, v, s, bud), g in df.groupby(["backend", "variant", "settings", "budget"], sort=False):
-        bad = g[~g["success"].astype(bool)]
-        if len(bad):
-            first = bad.iloc[0]
-            budget = f", budget {bud}" if bud != "none" else ""
-            messages.append(
-                f"{sc.name}: {b} ({v}, {s}{budget}) failed on {len(bad)} of {len(g)} windows, first window {int(first['window'])}: {first['status']} {first['reason']}".rstrip()
-            )
+    messages += failure_notes(df, sc.name)  # grouped by the rule the rows failed
+    for (b, v, s, _), g in df.groupby(["backend", "variant", "settings", "budget"], sort=False):
         flag = g["time_flag"]  # "" or NaN (a resumed journal's empty cell): not flagged
         flagged = g[flag.notna() & (flag.astype(str) != "")]
         if len(flagged):
