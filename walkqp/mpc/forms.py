@@ -213,6 +213,33 @@ def from_condensed(qp: WindowQP) -> FormedQP:
     )
 
 
+class _Frame:
+    """A frame's form as the per-window build reads it.
+
+    ``[q, h, b] = s @ M`` with ``s = [x_hat.ravel(), 1]`` is ``base`` (``M[6]``)
+    plus ``x_hat.ravel() @ M_live`` on the columns ``live`` the state reaches
+    (in the sparse form only b's first dynamics block: 6 of 8N + m + meq
+    columns); the constant ``1/2 s'Ks`` is ``c0 + s6 (K6 s6 / 2 + k1)``,
+    with ``K6`` None when it does not depend on the state.
+    """
+
+    __slots__ = ("form", "template", "base", "live", "M_live", "n", "m", "fixed_rows", "c0")
+    __slots__ += ("K6", "k1")
+
+    def __init__(self, form: FrameForm, template: Template) -> None:
+        self.form, self.template = form, template
+        M, K = form.M, form.K
+        self.live = np.flatnonzero(np.any(M[:6] != 0.0, axis=0))
+        self.base = np.ascontiguousarray(M[6])
+        self.M_live = np.ascontiguousarray(M[:6, self.live])
+        self.n, self.m = form.n, form.m
+        self.fixed_rows = form.fixed_rows
+        self.c0 = 0.5 * float(K[6, 6])
+        state_part = bool(np.any(K[:6] != 0.0) or np.any(K[:, :6] != 0.0))
+        self.K6 = np.ascontiguousarray(K[:6, :6]) if state_part else None
+        self.k1 = 0.5 * (K[:6, 6] + K[6, :6])
+
+
 #: the fields of a FormedQP that change from window to window of one frame
 _VARYING = ("q", "h", "b", "index", "t", "state", "name", "constant", "window")
 
@@ -235,10 +262,8 @@ class FormBuilder:
         self._stages: dict[tuple[int, int], StageLift] = {}
         self._blocks: dict[int, partial_form.Blocks] = {}
         self._ab: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._frames: dict[tuple[float, float | None, int], tuple[FrameForm, Template]] = {}
+        self._frames: dict[tuple[float, float | None, int], _Frame] = {}
         self.max_frames = int(max_frames if max_frames is not None else builder.max_patterns)
-        self._s = np.ones(7)
-        self._s_state = self._s[:6].reshape(3, 2)
 
     # ------------------------------------------------------------ per window
 
@@ -294,20 +319,24 @@ class FormBuilder:
         name: str,
         window: WindowQP | None,
     ) -> FormedQP:
-        hit = self._frames.get((t0, t_now, n_fixed))
-        ff, tmpl = hit if hit is not None else self.frame(t0, t_now, n_fixed)
+        fr = self._frames.get((t0, t_now, n_fixed))
+        if fr is None:
+            fr = self.frame(t0, t_now, n_fixed)
         state = np.array(state, dtype=float)
         if state.shape != (3, 2):
             raise ValueError(f"state: shape {state.shape}, expected (3, 2)")
-        s = self._s
-        self._s_state[...] = state
-        v = s.dot(ff.M)
-        K = ff.K
-        n, m = ff.n, ff.m
+        s6 = state.reshape(-1)
+        # [q, h, b] = s @ M, computed on the columns that depend on the state only
+        v = fr.base.copy()
+        v[fr.live] += s6.dot(fr.M_live)
+        n, m = fr.n, fr.m
         b = v[n + m :]
         if n_fixed:
-            b[ff.fixed_rows] = fixed
-        return tmpl.new(
+            b[fr.fixed_rows] = fixed
+        constant = fr.c0
+        if fr.K6 is not None:  # 1/2 s'Ks with s = [s6, 1]
+            constant += float(s6.dot(fr.K6.dot(s6) * 0.5 + fr.k1))
+        return fr.template.new(
             {
                 "q": v[:n],
                 "h": v[n : n + m],
@@ -316,15 +345,15 @@ class FormBuilder:
                 "t": t,
                 "state": state,
                 "name": name,
-                "constant": 0.5 * float(s.dot(K.dot(s))),
+                "constant": constant,
                 "window": window,
             }
         )
 
     # ------------------------------------------------------------ per frame
 
-    def frame(self, t0: float, t_now: float | None, n_fixed: int) -> tuple[FrameForm, Template]:
-        """The form of the builder's frame at ``(t0, t_now)`` with ``n_fixed`` jerks, and its template."""
+    def frame(self, t0: float, t_now: float | None, n_fixed: int) -> _Frame:
+        """The form of the builder's frame at ``(t0, t_now)`` with ``n_fixed`` jerks (made once)."""
         key = (t0, t_now, n_fixed)
         hit = self._frames.get(key)
         if hit is not None:
@@ -353,7 +382,7 @@ class FormBuilder:
             "lb": None,
             "ub": None,
         }
-        out = (ff, Template(FormedQP, shared, _VARYING))
+        out = _Frame(ff, Template(FormedQP, shared, _VARYING))
         if len(self._frames) >= self.max_frames:
             del self._frames[next(iter(self._frames))]
         self._frames[key] = out
