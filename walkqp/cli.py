@@ -266,7 +266,7 @@ def _summary_text(summary) -> str:
         key=lambda c: c.map({"high_accuracy": 0, "default": 1}) if c.name == "settings" else c,
     )
     lines = [
-        f"  {'backend':<10} {'variant':<7} {'settings':<13} {'success':>7} {'median':>10} {'p95':>10} {'x fastest':>9}"
+        f"  {'backend':<10} {'variant':<7} {'settings':<13} {'form':<10} {'success':>7} {'median':>10} {'p95':>10} {'x fastest':>9}"
     ]
     for prof, g in s.groupby("settings", sort=False):
         # ratios to the fastest real solver: walkqp oracle and floor start from the known answer
@@ -277,7 +277,7 @@ def _summary_text(summary) -> str:
         for _, r in g.iterrows():
             ratio = r["time_median_s"] / best if best and best == best else float("nan")
             lines.append(
-                f"  {r['backend']:<10} {r['variant']:<7} {prof:<13} {r['success_rate']:>7.1%} {r['time_median_s'] * 1e6:>8.0f}us {r['time_p95_s'] * 1e6:>8.0f}us {ratio:>9.1f}"
+                f"  {r['backend']:<10} {r['variant']:<7} {prof:<13} {r.get('formulation', 'condensed'):<10} {r['success_rate']:>7.1%} {r['time_median_s'] * 1e6:>8.0f}us {r['time_p95_s'] * 1e6:>8.0f}us {ratio:>9.1f}"
             )
     return "\n".join(lines)
 

@@ -17,7 +17,7 @@ from walkqp.backends.contract import SolveOutcome, sanitize_outcome
 from walkqp.backends.settings import solver_settings
 from walkqp.mpc.qp import WindowQP
 
-_RESERVED_KEYS = ("settings_profile", "time_limit", "budget")
+_RESERVED_KEYS = ("settings_profile", "time_limit", "budget", "formulation")
 
 
 class BaseAdapter:
@@ -41,6 +41,8 @@ class BaseAdapter:
         self.backend = backend
         self.variant = variant
         self.settings_profile = str(settings.get("settings_profile", "default"))
+        #: the form of the window this adapter is handed (walkqp.mpc.forms)
+        self.formulation = str(settings.get("formulation", "condensed"))
         tl = settings.get("time_limit")
         self.time_limit: float | None = None if tl is None else float(tl)
         budget = settings.get("budget")

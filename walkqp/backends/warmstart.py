@@ -33,6 +33,8 @@ def shift_primal(
     """
     if previous is None or not previous.found or previous.x is None:
         return None
+    if getattr(qp, "formulation", "condensed") != "condensed":
+        return _shift_formed(qp, previous, previous_qp)
     x = np.asarray(previous.x, dtype=float)
     n = qp.n_vars
     if x.shape != (n,) or not np.all(np.isfinite(x)):
@@ -50,6 +52,37 @@ def shift_primal(
         out[a * N : (a + 1) * N - 1] = seg[1:]
         out[(a + 1) * N - 1] = seg[-1]
     return out
+
+
+def _shift_jerks(U: np.ndarray, N: int) -> np.ndarray:
+    """``[U^x; U^y]`` one sample on: the first jerk of each axis dropped, the last repeated."""
+    out = np.empty_like(U)
+    for a in range(2):
+        seg = U[a * N : (a + 1) * N]
+        out[a * N : (a + 1) * N - 1] = seg[1:]
+        out[(a + 1) * N - 1] = seg[-1]
+    return out
+
+
+def _shift_formed(qp: Any, previous: SolveOutcome, previous_qp: Any) -> np.ndarray | None:
+    """The warm start of a formed window (:class:`walkqp.mpc.forms.FormedQP`): shift, then lift.
+
+    The previous form's jerks ``U = w[u_index]`` are shifted one sample as in
+    the condensed form, and the new form's states follow from them by the
+    dynamics from the new window's state (``qp.lift``), so the start satisfies
+    the dynamics rows exactly.  None when the previous window is missing or
+    another size.
+    """
+    x = np.asarray(previous.x, dtype=float)
+    if previous_qp is None or x.shape != (previous_qp.n_vars,) or not np.all(np.isfinite(x)):
+        return None
+    U = x[previous_qp.u_index]
+    if U.shape != qp.u_index.shape:
+        return None
+    N = int(qp.layout.n_samples)
+    if int(previous_qp.layout.n_samples) == N and N >= 1:
+        U = _shift_jerks(U, N)
+    return qp.lift(U)
 
 
 def row_shift_map(prev_layout: Any, layout: Any) -> np.ndarray | None:

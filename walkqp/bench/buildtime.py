@@ -14,7 +14,10 @@ full ``(P, q, G, h)`` of eq. (12)-(13) (``"dense"``: G gathered from the
 per-sequence row table); the home-grown solver reads its constraints through
 ``qp.structure`` (``G = E Pzu``, :class:`walkqp.solver.sampled.SampledRows`)
 and needs q, h and the structure only (``"structured"``: the same build with
-G deferred, and never built).
+G deferred, and never built).  A backend handed another form of the window
+(``sparse``, ``partial:M``: :mod:`walkqp.mpc.forms`) consumes that form, whose
+build from the new state is :meth:`walkqp.mpc.forms.FormBuilder.rebuild`:
+its path is the formulation's name.
 """
 
 from __future__ import annotations
@@ -25,36 +28,48 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from walkqp.backends.formulations import mode as form_mode
 from walkqp.mpc.closedloop import Rollout
+from walkqp.mpc.forms import CONDENSED, FormBuilder
 
 #: the build path of each backend; every backend not listed takes the dense window
 BUILD_PATH: dict[str, str] = {"walkqp": "structured"}
 PATHS = ("dense", "structured")
 
 
-def build_path(backend: str) -> str:
-    """The window a backend consumes: ``"dense"`` unless :data:`BUILD_PATH` says otherwise."""
+def build_path(backend: str, formulation: str = CONDENSED, variant: str = "cold") -> str:
+    """The window a backend consumes: ``"dense"`` unless :data:`BUILD_PATH` says otherwise.
+
+    In another formulation than ``condensed`` the path is the formulation's
+    name when the runner forms the window (:func:`walkqp.backends.formulations.mode`);
+    a backend that assembles its own form from the condensed window keeps its path.
+    """
+    if formulation != CONDENSED and form_mode(backend, variant) == "formed":
+        return formulation
     return BUILD_PATH.get(backend, "dense")
 
 
 def time_builds(
-    ro: Rollout, indices: Iterable[int], repeats: int = 5
+    ro: Rollout, indices: Iterable[int], repeats: int = 5, formulations: Iterable[str] = ()
 ) -> dict[str, dict[int, float]]:
     """Median build time (s) per path and recorded window ``index`` of ``ro``.
 
-    Returns ``{path: {index: seconds}}`` for the paths of :data:`PATHS`; the
-    two builds of a window are timed alternately, side by side.
+    Returns ``{path: {index: seconds}}`` for the paths of :data:`PATHS` and
+    each formulation of ``formulations`` other than ``condensed``; the builds
+    of a window are timed alternately, side by side.
 
     Parameters
     ----------
     ro : the reference rollout whose windows are replayed (it holds the builder).
     indices : recorded window numbers to time.
     repeats : builds per window; the median is kept.
+    formulations : the forms (``"sparse"``, ``"partial:5"``) to time besides the two paths.
     """
     by_index = {w.qp.index: w.qp for w in ro.windows if w.qp is not None}
     builder = ro.builder
     builder.precompute_all()
-    out: dict[str, dict[int, float]] = {p: {} for p in PATHS}
+    forms = {f: FormBuilder(builder, f) for f in dict.fromkeys(formulations) if f != CONDENSED}
+    out: dict[str, dict[int, float]] = {p: {} for p in (*PATHS, *forms)}
     perf = time.perf_counter_ns
     enabled = gc.isenabled()
     gc.disable()
@@ -64,7 +79,9 @@ def time_builds(
             if qp is None:
                 continue
             builder.rebuild(qp)  # untimed: the caches of this window
-            ts: dict[str, list[int]] = {p: [] for p in PATHS}
+            for fb in forms.values():
+                fb.rebuild(qp)  # untimed: the form of its frame
+            ts: dict[str, list[int]] = {p: [] for p in out}
             for _ in range(max(1, repeats)):
                 t0 = perf()
                 builder.rebuild(qp, lazy_G=False)
@@ -73,7 +90,11 @@ def time_builds(
                 t2 = perf()
                 ts["dense"].append(t1 - t0)
                 ts["structured"].append(t2 - t1)
-            for p in PATHS:
+                for f, fb in forms.items():
+                    t3 = perf()
+                    fb.rebuild(qp)
+                    ts[f].append(perf() - t3)
+            for p in out:
                 out[p][i] = float(np.median(ts[p])) * 1e-9
     finally:
         if enabled:

@@ -23,12 +23,18 @@ from walkqp.bench.files import OutputWriteError
 from walkqp.bench.rows import COLUMNS
 
 
+def _formulation(value: Any) -> str:
+    """A row's formulation: ``"condensed"`` when empty (a journal that predates the column)."""
+    return value if isinstance(value, str) and value else "condensed"
+
+
 class Journal:
     """Append-only CSV of finished rows (the crash-safe part of a run)."""
 
     def __init__(self, path: Path, resume: bool) -> None:
         self.path = path
-        self.done: set[tuple[str, str, str, int, int]] = set()
+        #: (backend, variant, settings, window, round, formulation) of the rows on file
+        self.done: set[tuple[str, str, str, int, int, str]] = set()
         self.rows: list[dict[str, Any]] = []
         if resume and path.exists() and path.stat().st_size > 0:
             try:
@@ -44,6 +50,7 @@ class Journal:
                     r["settings"],
                     int(r["window"]),
                     int(r.get("round", 0)),
+                    _formulation(r.get("formulation")),
                 )
                 for r in self.rows
             }

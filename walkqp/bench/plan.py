@@ -1,4 +1,4 @@
-"""What a run does: the (backend, variant, settings) combinations of a solver set and the run's options."""
+"""What a run does: the (backend, variant, settings, formulation) combinations of a solver set and the run's options."""
 
 from __future__ import annotations
 
@@ -7,21 +7,34 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from walkqp import backends
-from walkqp.bench.solversets import SolverSet
+from walkqp.backends.formulations import why_not
+from walkqp.bench.solversets import SolverSet, SolverSetError
+from walkqp.mpc.forms import CONDENSED
 
 
 @dataclass(frozen=True)
 class Combination:
-    """One (backend, variant, settings profile) to run, with extra settings."""
+    """One (backend, variant, settings profile, formulation) to run, with extra settings.
+
+    ``formulation`` is the form of the window QP the adapter is handed
+    (:mod:`walkqp.mpc.forms`; ``"condensed"`` by default).
+    """
 
     backend: str
     variant: str
     settings: str
     extra: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+    formulation: str = CONDENSED
 
     @property
-    def key(self) -> tuple[str, str, str]:
-        return (self.backend, self.variant, self.settings)
+    def key(self) -> tuple[str, str, str, str]:
+        return (self.backend, self.variant, self.settings, self.formulation)
+
+    @property
+    def label(self) -> str:
+        """``backend (variant)``, with the formulation when it is not the condensed one."""
+        f = "" if self.formulation == CONDENSED else f", {self.formulation}"
+        return f"{self.backend} ({self.variant}{f})"
 
 
 @dataclass
@@ -55,14 +68,19 @@ def expand(solver_set: SolverSet, settings: Iterable[str]) -> tuple[list[Combina
 
     ``backend = "*"`` means every installed qpsolvers backend; a variant the
     backend does not have is skipped silently for ``*`` and with a note
-    otherwise; a backend that is not installed is skipped with a note.
+    otherwise; a backend that is not installed is skipped with a note.  A
+    formulation the (backend, variant) cannot take
+    (:func:`walkqp.backends.formulations.why_not`) is refused with
+    :class:`walkqp.bench.solversets.SolverSetError` naming the file (the CLI
+    exits 2); for ``*`` it is skipped with a note.  A user callable takes
+    every formulation (it is handed what the formulation names).
     """
     available = set(backends.available())
     _, skipped = backends.list_backends()
     why = {(b, v): r for b, v, r in skipped}
     combos: list[Combination] = []
     notes: list[str] = []
-    seen: set[tuple[str, str, str]] = set()
+    seen: set[tuple[str, str, str, str]] = set()
     for entry in solver_set.entries:
         if entry.callable:
             names = [entry.callable]
@@ -90,17 +108,28 @@ def expand(solver_set: SolverSet, settings: Iterable[str]) -> tuple[list[Combina
                 if not pairs_ok:
                     notes.append(f"skipped {name} ({v}): {why.get((name, v), 'not installed')}")
                     continue
-                for s in settings:
-                    c = Combination(
-                        name if not entry.callable else entry.backend,
-                        v,
-                        s,
-                        {
-                            **entry.settings,
-                            **({"callable": entry.callable} if entry.callable else {}),
-                        },
-                    )
-                    if c.key not in seen:
-                        seen.add(c.key)
-                        combos.append(c)
+                for f in entry.formulations:
+                    reason = None if entry.callable else why_not(name, v, f)
+                    if reason is not None:
+                        if entry.backend == "*":
+                            notes.append(f"skipped {name} ({v}, {f}): {reason}")
+                            continue
+                        raise SolverSetError(
+                            f"{solver_set.source}: backend {name!r} variant {v!r}: formulation"
+                            f" {f!r} is not available: {reason}"
+                        )
+                    for s in settings:
+                        c = Combination(
+                            name if not entry.callable else entry.backend,
+                            v,
+                            s,
+                            {
+                                **entry.settings,
+                                **({"callable": entry.callable} if entry.callable else {}),
+                            },
+                            f,
+                        )
+                        if c.key not in seen:
+                            seen.add(c.key)
+                            combos.append(c)
     return combos, list(dict.fromkeys(notes))

@@ -139,6 +139,9 @@ def replay(
             with lock:
                 bar.update(1)
 
+    def forms_of(names: Sequence[str]) -> list[str]:
+        return list(dict.fromkeys(c.formulation for b in names for c in groups[b]))
+
     before = _window_before(ro, records[0].qp.index) if records else None
     indices = [w.qp.index for w in records]
     getter = getattr(os, "sched_getaffinity", None)
@@ -170,7 +173,9 @@ def replay(
                             round_,
                             build,
                             cpus,
-                            open_adapter(combo, cfg, cpus, None if cpus else every_core),
+                            open_adapter(
+                                combo, cfg, cpus, None if cpus else every_core, ro.builder
+                            ),
                         )  # fmt: skip
                     )
                 for ch in chains:
@@ -186,7 +191,7 @@ def replay(
     def timed_round(r: int) -> None:
         fresh_fork_server()  # a new process image, unless untimed workers are alive (parked)
         with _pinned_parent() as worker_cpus:
-            build = time_builds(ro, indices, cfg.repeat)
+            build = time_builds(ro, indices, cfg.repeat, forms_of(timed))
             for b in round_order(timed, r):
                 run(groups[b], r, build, worker_cpus)
 
@@ -199,7 +204,7 @@ def replay(
         if untimed:
             from concurrent.futures import ThreadPoolExecutor
 
-            build = time_builds(ro, indices, cfg.repeat)
+            build = time_builds(ro, indices, cfg.repeat, forms_of(untimed))
             fresh_fork_server()  # the pool's own image, which the middle rounds fork from
             gate = _Gate([rows for _, rows in middle])
             with ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as pool:
@@ -322,7 +327,7 @@ class _Chain:
         combo: Combination,
         cfg: RunConfig,
         sc_name: str,
-        done: set[tuple[str, str, str, int]],
+        done: set[tuple[str, str, str, int, int, str]],
         add: Callable[[dict[str, Any]], None],
         skip: Callable[[], None],
         round_: int = 0,
@@ -333,9 +338,12 @@ class _Chain:
         self.combo, self.cfg, self.sc_name = combo, cfg, sc_name
         self.done, self.add, self.skip = done, add, skip
         self.round = round_
-        self.build = (build or {}).get(build_path(combo.backend), {})
+        path = build_path(combo.backend, combo.formulation, combo.variant)
+        self.build = (build or {}).get(path, {})
         # a runner handed in (opened for this round) is reset here and closed with the chain
-        self.runner = runner if runner is not None else open_adapter(combo, cfg, cpus)
+        self.runner = (
+            runner if runner is not None else open_adapter(combo, cfg, cpus, None, ro.builder)
+        )
         self.runner.reset()
         self.prev: Any = None
         self.prev_qp: WindowQP | None = None
@@ -358,7 +366,8 @@ class _Chain:
     def step(self, w: Any) -> None:
         """Solve window ``w`` (``repeat`` times) and record its row."""
         combo, cfg = self.combo, self.cfg
-        if (combo.backend, combo.variant, combo.settings, w.qp.index, self.round) in self.done:
+        key = (combo.backend, combo.variant, combo.settings, w.qp.index, self.round)
+        if (*key, combo.formulation) in self.done:
             self.chain_broken = True
             self.prev = self.prev_qp = None
             self.skip()

@@ -28,6 +28,7 @@ from walkqp.backends.harness import (
 from walkqp.bench.budgeted import BUDGET_COLUMNS, BUDGET_DEFAULTS
 from walkqp.bench.metrics import evaluate
 from walkqp.bench.plan import Combination
+from walkqp.mpc.forms import CONDENSED
 from walkqp.mpc.qp import WindowQP
 
 COLUMNS = [
@@ -64,6 +65,8 @@ COLUMNS = [
     "time_flag",
     # real-time budgets (walkqp.bench.budgeted): what the controller applied
     *BUDGET_COLUMNS,
+    # the form of the window QP the backend was handed (walkqp.mpc.forms)
+    "formulation",
 ]
 
 
@@ -86,6 +89,7 @@ SUMMARY_COLUMNS = [
     "step_median_s",
     "step_p99_s",
     "harness_median_s",
+    "formulation",
 ]
 
 
@@ -188,11 +192,15 @@ def make_row(
         "harness_s": h_med,
         "time_flag": flag,
         **{**BUDGET_DEFAULTS, **(budget_fields or {})},
+        "formulation": getattr(combo, "formulation", CONDENSED),
     }
 
 
 def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
-    """Per (backend, variant, settings): success, time statistics, iterations.
+    """Per (backend, variant, settings, formulation): success, time statistics, iterations.
+
+    Rows without a ``formulation`` column (tables that predate it) are the
+    condensed form.
 
     Times are the per-window medians over repeats.  ``time_shgeom_s`` is the
     shifted geometric mean ``exp(mean(log(t + s))) - s`` with s =
@@ -207,9 +215,10 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
         return pd.DataFrame(columns=SUMMARY_COLUMNS)
     # closed loop under several budgets: one summary row per budget, too
     by_budget = "budget" in df and df["budget"].nunique() > 1
-    keys = ["backend", "variant", "settings"] + (["budget"] if by_budget else [])
+    df = with_formulation(df)
+    keys = ["backend", "variant", "settings", "formulation"] + (["budget"] if by_budget else [])
     for key, g in df.groupby(keys, sort=False):
-        b, v, s = key[:3]
+        b, v, s, f = key[:4]
         ok = g[g["success"].astype(bool)]
         t_ok = ok["time_median_s"].astype(float)
         t_all = np.where(g["success"].astype(bool), g["time_median_s"].astype(float), time_limit)
@@ -234,10 +243,21 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
                 "objective_error_max": float(err.max()) if err.notna().any() else math.nan,
                 **step_statistics(g, ok),
                 "harness_median_s": _harness_median(ok),
-                **({"budget": key[3]} if by_budget else {}),
+                "formulation": f,
+                **({"budget": key[4]} if by_budget else {}),
             }
         )
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS + (["budget"] if by_budget else []))
+
+
+def with_formulation(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with a ``formulation`` column: ``"condensed"`` where a table predates it or left it empty."""
+    if "formulation" in df and not df["formulation"].isna().any():
+        return df
+    df = df.copy()
+    col = df["formulation"] if "formulation" in df else pd.Series(index=df.index, dtype=object)
+    df["formulation"] = col.fillna(CONDENSED).replace("", CONDENSED)
+    return df
 
 
 def step_statistics(rows: pd.DataFrame, ok: pd.DataFrame) -> dict[str, float]:

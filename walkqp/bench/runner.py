@@ -19,7 +19,7 @@ from walkqp.bench.journal import Journal
 from walkqp.bench.plan import RunConfig, expand
 from walkqp.bench.replay import replay
 from walkqp.bench.rollouts import closed_loop
-from walkqp.bench.rows import COLUMNS, summarize
+from walkqp.bench.rows import COLUMNS, summarize, with_formulation
 from walkqp.bench.solversets import SolverSet
 from walkqp.mpc.closedloop import Rollout, quadprog_solver, rollout
 from walkqp.mpc.scenario import Scenario, to_toml
@@ -87,15 +87,18 @@ def run_scenario(
             replay(sc, ro, combos, cfg, journal)
     finally:
         journal.close()
-    df = pd.DataFrame(journal.rows, columns=COLUMNS)
+    df = with_formulation(pd.DataFrame(journal.rows, columns=COLUMNS))
     df = df.sort_values(
-        ["backend", "variant", "settings", "budget", "window"], kind="stable"
+        ["backend", "variant", "settings", "formulation", "budget", "window"], kind="stable"
     ).reset_index(drop=True)
     summary = summarize(df, cfg.time_limit)
     write_csv(folder / "windows.csv", df)
     write_csv(folder / "summary.csv", summary)
     journal.path.unlink(missing_ok=True)
-    for (b, v, s, bud), g in df.groupby(["backend", "variant", "settings", "budget"], sort=False):
+    keys = ["backend", "variant", "settings", "budget", "formulation"]
+    for (b, v, s, bud, form), g in df.groupby(keys, sort=False):
+        if form != "condensed":
+            s = f"{s}, {form}"
         bad = g[~g["success"].astype(bool)]
         if len(bad):
             first = bad.iloc[0]

@@ -12,11 +12,21 @@ A solver set (``solvers/NAME.toml``)::
     backend = "osqp"                 # a registered backend, or "*" for every installed qpsolvers backend
     variants = ["cold", "hot"]       # each run where the backend supports it
     settings = { max_iter = 20000 }  # extra backend settings merged over the profile (optional)
+    formulations = ["condensed", "sparse", "partial:15"]   # the window QP's forms (optional)
 
     [[solver]]
     backend = "mysolver"
     callable = "mypkg.adapters:make_adapter"   # a user backend: module:function (see walkqp.backends)
     variants = ["cold"]
+
+``formulations`` (or ``formulation = "sparse"``, one name) chooses the form
+of the window QP each variant receives (:mod:`walkqp.mpc.forms`):
+``condensed`` (the default: U only, eq. 12), ``sparse`` (multiple shooting)
+or ``partial:M``; a combination is (backend, variant, settings, formulation).
+A form other than ``condensed`` for a backend that takes dense matrices only
+(quadprog, qpmad, DAQP, qpOASES, walkqp, ...) is refused when the run is
+planned (:func:`walkqp.bench.plan.expand`), as is a hot variant whose adapter
+has no sparse path.
 
 The *timed* backends are the ones whose times a report compares as ratios:
 they run first, in ``rounds`` rounds, one worker at a time pinned to its own
@@ -37,6 +47,7 @@ from pathlib import Path
 from typing import Any
 
 from walkqp.backends.settings import _ALIASES
+from walkqp.mpc.forms import CONDENSED, FormulationError, canonical
 
 SOLVERS_DIR = Path(__file__).resolve().parents[2] / "solvers"
 PROFILES = ("high_accuracy", "default")
@@ -54,6 +65,7 @@ class SolverEntry:
     variants: tuple[str, ...]
     settings: dict[str, Any] = field(default_factory=dict)
     callable: str | None = None
+    formulations: tuple[str, ...] = ("condensed",)
 
 
 @dataclass(frozen=True)
@@ -92,11 +104,11 @@ def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
     if not isinstance(rounds, int) or isinstance(rounds, bool) or rounds < 1:
         raise SolverSetError(f"{source}: rounds: must be a whole number >= 1, got {rounds!r}")
     entries = []
-    seen: dict[tuple[str, str], int] = {}
+    seen: dict[tuple[str, str, str], int] = {}
     raw = data.get("solver", [])
     if not isinstance(raw, list) or not raw:
         raise SolverSetError(f"{source}: solver: at least one [[solver]] table is needed")
-    allowed = {"backend", "variants", "settings", "callable"}
+    allowed = {"backend", "variants", "settings", "callable", "formulation", "formulations"}
     for i, e in enumerate(raw):
         where = f"{source}: solver[{i}]"
         if not isinstance(e, dict):
@@ -121,17 +133,20 @@ def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
         cal = e.get("callable")
         if cal is not None and (not isinstance(cal, str) or ":" not in cal):
             raise SolverSetError(f"{where}.callable: must be 'module:function', got {cal!r}")
+        forms = _formulations(e, where)
         name = e["backend"] if cal is not None else _ALIASES.get(e["backend"], e["backend"])
         for v in variants:
-            if (name, v) in seen:
-                first = seen[(name, v)]
-                again = "twice in this entry" if first == i else f"also in solver[{first}]"
-                raise SolverSetError(
-                    f"{where}: duplicate entry: backend {e['backend']!r} variant {v!r} is {again}"
-                    " (each (backend, variant) once: its rows would collide)"
-                )
-            seen[(name, v)] = i
-        entries.append(SolverEntry(e["backend"], tuple(variants), dict(extra), cal))
+            for f in forms:
+                if (name, v, f) in seen:
+                    first = seen[(name, v, f)]
+                    again = "twice in this entry" if first == i else f"also in solver[{first}]"
+                    raise SolverSetError(
+                        f"{where}: duplicate entry: backend {e['backend']!r} variant {v!r}"
+                        f" formulation {f!r} is {again}"
+                        " (each (backend, variant, formulation) once: its rows would collide)"
+                    )
+                seen[(name, v, f)] = i
+        entries.append(SolverEntry(e["backend"], tuple(variants), dict(extra), cal, forms))
     return SolverSet(
         str(data.get("name", Path(source).stem)),
         str(data.get("description", "")),
@@ -141,6 +156,24 @@ def parse_solver_set(data: dict[str, Any], source: str) -> SolverSet:
         tuple(dict.fromkeys(timed)),
         rounds,
     )
+
+
+def _formulations(e: dict[str, Any], where: str) -> tuple[str, ...]:
+    """The entry's formulations (``formulation`` or ``formulations``), canonical, in order."""
+    if "formulation" in e and "formulations" in e:
+        raise SolverSetError(f"{where}: give formulation or formulations, not both")
+    if "formulation" in e:
+        raw, key = [e["formulation"]], f"{where}.formulation"
+        if not isinstance(e["formulation"], str):
+            raise SolverSetError(f"{key}: must be a string such as 'sparse'")
+    else:
+        raw, key = e.get("formulations", [CONDENSED]), f"{where}.formulations"
+        if not isinstance(raw, list) or not raw:
+            raise SolverSetError(f"{key}: must be a non-empty list of names such as ['sparse']")
+    try:
+        return tuple(dict.fromkeys(canonical(f, key) for f in raw))
+    except FormulationError as exc:
+        raise SolverSetError(str(exc)) from None
 
 
 def load_solver_set(name_or_path: str | Path) -> SolverSet:

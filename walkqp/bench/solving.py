@@ -10,12 +10,33 @@ harness times every ``solve`` call itself (``harness_s``, see
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
+import numpy as np
+
 from walkqp import backends
+from walkqp.backends.formulations import mode as form_mode
 from walkqp.backends.harness import solve_repeats
 from walkqp.bench.plan import Combination, RunConfig
+from walkqp.mpc.forms import CONDENSED, FormBuilder, FormedQP, to_condensed
 from walkqp.mpc.qp import WindowQP
+
+
+def adapter_settings(combo: Combination) -> tuple[str, dict[str, Any]]:
+    """The factory spec and the extra settings of a combination's adapter.
+
+    A non-condensed combination's adapter gets ``settings["formulation"]``
+    (the canonical name, e.g. ``"sparse"``), so that an adapter that reads the
+    window's OCP itself (:mod:`walkqp.backends.formulations`, ``mode="own"``)
+    knows the form to assemble.
+    """
+    extra = dict(combo.extra)
+    spec = extra.pop("callable", None) or combo.backend
+    if combo.formulation != CONDENSED:
+        extra["formulation"] = combo.formulation
+    return spec, extra
+
 
 # ------------------------------------------------------------------ adapters
 
@@ -24,8 +45,7 @@ class _InProcess:
     """Runs an adapter in this process, each solve timed by the harness clock, GC off."""
 
     def __init__(self, combo: Combination, time_limit: float) -> None:
-        extra = dict(combo.extra)
-        spec = extra.pop("callable", None) or combo.backend
+        spec, extra = adapter_settings(combo)
         self.adapter = backends.make_adapter(spec, combo.variant, combo.settings, time_limit, extra)
 
     def reset(self) -> None:
@@ -48,8 +68,9 @@ def open_adapter(
     cfg: RunConfig,
     cpus: set[int] | None = None,
     affinity: set[int] | None = None,
+    builder: Any = None,
 ) -> Any:
-    """Where an adapter runs.
+    """Where an adapter runs, and which form of the window it is handed.
 
     In this process for the home-grown solver when one job runs (or with
     ``isolate`` off), else in a worker process; a worker given ``cpus`` (a
@@ -63,15 +84,111 @@ def open_adapter(
     this process or in the worker) gives a :class:`_Unbuildable` runner: every
     window of the combination becomes a failed ``status="error"`` row saying
     why, and the run goes on with the other combinations.
+
+    A combination in another formulation than ``condensed`` whose adapter
+    takes formed windows (:func:`walkqp.backends.formulations.mode`) is
+    wrapped in :class:`_Formed`: the runner keeps handing it condensed
+    windows and outcomes in U; the adapter sees the
+    :class:`walkqp.mpc.forms.FormedQP` of each (made by a
+    :class:`walkqp.mpc.forms.FormBuilder` over ``builder``, the scenario's
+    :class:`walkqp.mpc.window.WindowBuilder`) and its own outcomes in that form.
     """
     try:
         if cpus is None and cfg.jobs <= 1 and (not cfg.isolate or combo.backend == "walkqp"):
-            return _InProcess(combo, cfg.time_limit)
-        if not cfg.isolate and cpus is not None:
-            return _InProcess(combo, cfg.time_limit)
-        return _Isolated(combo, cfg.time_limit, cpus or affinity)
+            runner: Any = _InProcess(combo, cfg.time_limit)
+        elif not cfg.isolate and cpus is not None:
+            runner = _InProcess(combo, cfg.time_limit)
+        else:
+            runner = _Isolated(combo, cfg.time_limit, cpus or affinity)
+        if combo.formulation == CONDENSED or form_mode(combo.backend, combo.variant) == "own":
+            return runner
+        if builder is None:
+            runner.close()
+            raise ValueError(
+                f"formulation {combo.formulation!r} needs the scenario's window builder"
+            )
+        return _Formed(runner, FormBuilder(builder, combo.formulation))
     except Exception as exc:  # noqa: BLE001 - a user factory can raise anything
         return _Unbuildable(f"adapter could not be built: {type(exc).__name__}: {exc}")
+
+
+class _Formed:
+    """A runner handed the windows of one formulation, seen from the caller as a condensed one.
+
+    :meth:`solve_many` forms the window (and the previous one) with the
+    :class:`walkqp.mpc.forms.FormBuilder` (one FormedQP per window object, so
+    a worker is sent each once), solves it, and returns the outcomes mapped
+    to U (:func:`walkqp.mpc.forms.to_condensed`).  The outcome a caller hands
+    back as ``previous`` (or commits) is traded for the form's own one; an
+    outcome made by the caller (a budgeted closed loop's applied plan) is
+    lifted into the form: the states by the dynamics from U
+    (:meth:`walkqp.mpc.forms.FormedQP.lift`), the polygon multipliers through
+    ``row_map``.
+    """
+
+    _KEEP = 4
+
+    def __init__(self, inner: Any, forms: FormBuilder) -> None:
+        self.inner, self.forms = inner, forms
+        self._formed: list[tuple[WindowQP, FormedQP]] = []
+        self._raw: list[tuple[Any, Any]] = []
+
+    def form(self, qp: WindowQP | None) -> FormedQP | None:
+        if qp is None:
+            return None
+        for w, f in self._formed:
+            if w is qp:
+                return f
+        f = self.forms.rebuild(qp)
+        self._formed = [*self._formed, (qp, f)][-self._KEEP :]
+        return f
+
+    def raw(self, outcome: Any, qp: WindowQP | None) -> Any:
+        """The form's outcome behind a mapped one (or the mapped one lifted into the form)."""
+        if outcome is None:
+            return None
+        for mapped, raw in self._raw:
+            if mapped is outcome:
+                return raw
+        F = self.form(qp)
+        if F is None:
+            return None
+        out = copy.copy(outcome)
+        out.info = dict(outcome.info)
+        x = None if outcome.x is None else np.asarray(outcome.x, dtype=float)
+        out.x = F.lift(x) if x is not None and x.shape == F.u_index.shape else None
+        if outcome.z is not None and np.asarray(outcome.z).shape == F.row_map.shape:
+            z = np.zeros(F.n_ineq)
+            z[F.row_map] = outcome.z
+            out.z = z
+        else:
+            out.z = None
+        out.y = None
+        if outcome.working_set is not None:
+            ws = np.asarray(outcome.working_set, dtype=np.intp)
+            out.working_set = F.row_map[ws[(ws >= 0) & (ws < F.row_map.shape[0])]]
+        return out
+
+    def reset(self) -> None:
+        self._raw = []
+        self.inner.reset()
+
+    def solve_many(
+        self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
+    ) -> list[Any]:
+        F = self.form(qp)
+        prev = self.raw(previous, previous_qp)
+        outs = self.inner.solve_many(F, prev, self.form(previous_qp), repeats, budget)
+        mapped = [to_condensed(F, o) for o in outs]
+        if mapped:
+            self._raw = [*self._raw, (mapped[-1], outs[-1])][-self._KEEP :]
+        return mapped
+
+    def commit(self, qp: WindowQP, outcome: Any) -> None:
+        self.inner.commit(self.form(qp), self.raw(outcome, qp))
+
+    def close(self) -> None:
+        self.inner.close()
 
 
 class _Unbuildable:
@@ -105,8 +222,7 @@ class _Isolated:
     def __init__(self, combo: Combination, time_limit: float, cpus: set[int] | None = None) -> None:
         from walkqp.backends.isolation import IsolatedAdapter
 
-        extra = dict(combo.extra)
-        spec = extra.pop("callable", None) or combo.backend
+        spec, extra = adapter_settings(combo)
         self.iso = IsolatedAdapter(
             spec, combo.variant, combo.settings, time_limit, extra, cpus=cpus
         )
