@@ -10,7 +10,9 @@ solution and duals at every call.  OSQP adapts ``rho`` during a solve and
 keeps it; the adapter restores the ``rho`` of the committed state before every
 call (repeatability) and takes the adapted one at ``commit``.  ``solve_s`` is
 ``solve()`` only; ``update()`` + ``warm_start()`` go to ``build_s``.  Row space:
-:mod:`walkqp.backends.padding`.
+:mod:`walkqp.backends.padding`.  On a formed window (``sparse``,
+``partial:M``) the hot variant keeps its meaning with a row space per sample
+instead: :mod:`walkqp.backends.osqp_formed`.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class OsqpHotAdapter(BaseAdapter):
         self.reset()
 
     def reset(self) -> None:
+        self._formed: Any = None
         self._solver: Any = None
         self._hess = _HessianCache()
         self._cap = 0
@@ -82,6 +85,14 @@ class OsqpHotAdapter(BaseAdapter):
     ) -> SolveOutcome:
         import scipy.sparse as spa
 
+        if getattr(qp, "formulation", "condensed") != "condensed":
+            if self._formed is None:
+                from walkqp.backends.osqp_formed import FormedOsqp
+
+                kwargs = dict(self.solver_kwargs)
+                kwargs.setdefault("verbose", False)
+                self._formed = FormedOsqp(self._osqp, kwargs)
+            return self._formed.solve(qp, previous, previous_qp)
         tb = time.perf_counter_ns()
         n, m, meq = qp.n_vars, qp.n_ineq, qp.n_eq
         rows = m + meq
@@ -181,5 +192,8 @@ class OsqpHotAdapter(BaseAdapter):
         )
 
     def commit(self, qp: WindowQP, outcome: SolveOutcome) -> None:
-        if self._solver is not None:
+        if getattr(qp, "formulation", "condensed") != "condensed":
+            if self._formed is not None:
+                self._formed.commit()
+        elif self._solver is not None:
             self._rho = self._current_rho()

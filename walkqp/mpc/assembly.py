@@ -45,6 +45,10 @@ class StageLift:
     n_states : n_s, state variables per axis (3N for the sparse form).
     Ls, Lu : (n_s, 3), (n_s, N): the kept states of one axis from x_0 and its
         jerks, ``states^a = Ls x_0^a + Lu U^a`` (3).
+    row_pattern : (N, n) CSR: row k holds ``C`` of the ZMP z_{k+1} in w on both
+        axes' halves (``z^a_{k+1} = row_k^a . w`` + a term in x_0): every
+        polygon row on sample k has its nonzeros among these columns (a
+        persistent solver's row space per sample, :mod:`walkqp.backends.osqp`).
     """
 
     H: spa.csc_matrix
@@ -53,6 +57,7 @@ class StageLift:
     n_states: int
     Ls: np.ndarray
     Lu: np.ndarray
+    row_pattern: spa.csr_matrix | None = None
 
     @property
     def n_axis(self) -> int:
@@ -108,6 +113,13 @@ class FrameForm:
     @property
     def meq(self) -> int:
         return 0 if self.stage.A is None else int(self.stage.A.shape[0])
+
+
+def both_axes(per_axis: np.ndarray) -> spa.csr_matrix:
+    """``[per_axis, per_axis]`` (N, 2 n_axis) as CSR without zeros: the row pattern of both axes."""
+    m = spa.csr_matrix(np.concatenate([per_axis, per_axis], axis=1))
+    m.eliminate_zeros()
+    return m
 
 
 def state_rows(per_axis: np.ndarray) -> np.ndarray:

@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as spa
 
-from walkqp.mpc.assembly import FrameForm, StageLift, state_rows
+from walkqp.mpc.assembly import FrameForm, StageLift, both_axes, state_rows
 from walkqp.mpc.ocp import WindowOCP
 from walkqp.mpc.sparse import stacked_predictions
 
@@ -129,7 +129,9 @@ def stage(ocp: WindowOCP, M: int, bl: Blocks | None = None) -> StageLift:
     A = spa.vstack(rows, format="csc") if rows else None
     Sx, Su = stacked_predictions(ocp.A, ocp.B)
     starts = (3 * bl.ends[:, None] + np.arange(3)[None, :]).reshape(-1)  # x_{jM}, j >= 1
-    return StageLift(H=P, A=A, N=N, n_states=ns, Ls=Sx[starts], Lu=Su[starts])
+    return StageLift(
+        H=P, A=A, N=N, n_states=ns, Ls=Sx[starts], Lu=Su[starts], row_pattern=both_axes(bl.CT)
+    )
 
 
 def frame_form(

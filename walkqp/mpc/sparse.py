@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as spa
 
-from walkqp.mpc.assembly import FrameForm, StageLift, state_rows
+from walkqp.mpc.assembly import FrameForm, StageLift, both_axes, state_rows
 from walkqp.mpc.ocp import WindowOCP
 
 
@@ -114,13 +114,17 @@ def gradient(N: int, beta: float, s_ref: np.ndarray) -> np.ndarray:
 def stage(ocp: WindowOCP) -> StageLift:
     """P, A (dynamics and fixed jerks) and the lifting of ``ocp``'s sequence: state-independent."""
     Sx, Su = stacked_predictions(ocp.A, ocp.B)
+    N = ocp.N
+    per_axis = np.zeros((N, 4 * N))
+    per_axis[:, : 3 * N] = np.kron(np.eye(N), ocp.C[None, :])  # z_{k+1} = C x_{k+1}
     return StageLift(
-        H=hessian(ocp.N, ocp.alpha, ocp.beta),
+        H=hessian(N, ocp.alpha, ocp.beta),
         A=dynamics(ocp.A, ocp.B, ocp.n_fixed),
-        N=ocp.N,
-        n_states=3 * ocp.N,
+        N=N,
+        n_states=3 * N,
         Ls=Sx,
         Lu=Su,
+        row_pattern=both_axes(per_axis),
     )
 
 
