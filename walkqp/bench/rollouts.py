@@ -53,13 +53,18 @@ class RolloutSummary:
     max_zmp_violation_applied_m: float = math.nan
     max_zmp_violation_plan_m: float = math.nan
     max_objective_gap_applied: float = math.nan
+    formulation: str = "condensed"
 
 
 def _budgeted(combo: Combination, budget: Budget) -> Combination:
     if not budget.active:
         return combo
     return Combination(
-        combo.backend, combo.variant, combo.settings, {**combo.extra, "budget": budget}
+        combo.backend,
+        combo.variant,
+        combo.settings,
+        {**combo.extra, "budget": budget},
+        combo.formulation,
     )
 
 
@@ -98,7 +103,9 @@ def closed_loop(
     bar = _progress(sc.run.windows * len(runs), f"{sc.name} (closed loop)", cfg.progress)
     for budget, combo0 in runs:
         combo = _budgeted(combo0, budget)
-        runner = open_adapter(combo, cfg)
+        runner = open_adapter(combo, cfg, None, None, ro_ref.builder)
+        if hasattr(runner, "forms"):  # a formed combination: its frames before the rollout
+            runner.forms.precompute_all()
         state: dict[str, Any] = {"prev": None, "prev_qp": None, "plan": None, "plan_qp": None}
         rows: list[dict[str, Any]] = []
         steps: list[dict[str, Any]] = []  # budget fields of every step, settling included
@@ -116,6 +123,7 @@ def closed_loop(
                 qp, _state["prev"], _state["prev_qp"], cfg.repeat, cfg.repeat_budget_s
             )
             out = outs[-1]
+            form_build = getattr(_runner, "last_build_s", None)
             _runner.commit(qp, out)
             if not policy:
                 _state["prev"], _state["prev_qp"] = (out, qp) if out.found else (None, None)
@@ -151,6 +159,7 @@ def closed_loop(
                         budget_fields=fields,
                     )  # fmt: skip
                 )
+                _rows[-1]["_form_build_s"] = form_build
                 if bar is not None:
                     bar.update(1)
             if ap is not None:
@@ -168,7 +177,15 @@ def closed_loop(
             runner.close()
         tr = ro.trajectory
         if keep is not None:
-            keep[(combo.backend, combo.variant, combo.settings, budget.label)] = tr
+            key = (combo.backend, combo.variant, combo.settings, budget.label)
+            if combo.formulation != "condensed":
+                key = (
+                    combo.backend,
+                    combo.variant,
+                    f"{combo.settings}, {combo.formulation}",
+                    key[3],
+                )
+            keep[key] = tr
         t = np.array(tr["t"])
         z = np.column_stack([tr["zmp_x"], tr["zmp_y"]])
         viol = 0.0
@@ -183,7 +200,10 @@ def closed_loop(
             i = settle + int(r["window"])
             if i < n:
                 r["com_deviation_m"] = float(np.linalg.norm(com[i] - ref_com[i]))
-            if i < len(ro.build_times):  # the rollout timed each window's (dense) build
+            if r.get("_form_build_s") is not None:  # the form's build from the window's state
+                r["window_build_s"] = float(r["_form_build_s"])
+                r["step_s"] = r["window_build_s"] + r["time_median_s"]
+            elif i < len(ro.build_times):  # the rollout timed each window's (dense) build
                 r["window_build_s"] = float(ro.build_times[i])
                 r["step_s"] = r["window_build_s"] + r["time_median_s"]
             journal.add(r)
@@ -207,6 +227,7 @@ def closed_loop(
                 viol,
                 dev,
                 **_budget_summary(steps, budget, combo.backend, ro.status),
+                formulation=combo.formulation,
             )
         )
     if bar is not None:

@@ -11,6 +11,7 @@ harness times every ``solve`` call itself (``harness_s``, see
 from __future__ import annotations
 
 import copy
+import time
 from typing import Any
 
 import numpy as np
@@ -132,6 +133,8 @@ class _Formed:
         self.inner, self.forms = inner, forms
         self._formed: list[tuple[WindowQP, FormedQP]] = []
         self._raw: list[tuple[Any, Any]] = []
+        #: seconds the last new window took to form (the closed loop's window_build_s)
+        self.last_build_s: float | None = None
 
     def form(self, qp: WindowQP | None) -> FormedQP | None:
         if qp is None:
@@ -139,7 +142,9 @@ class _Formed:
         for w, f in self._formed:
             if w is qp:
                 return f
+        t0 = time.perf_counter_ns()
         f = self.forms.rebuild(qp)
+        self.last_build_s = (time.perf_counter_ns() - t0) * 1e-9
         self._formed = [*self._formed, (qp, f)][-self._KEEP :]
         return f
 

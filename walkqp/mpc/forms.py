@@ -40,6 +40,7 @@ from walkqp.mpc.lazy import Template
 from walkqp.mpc.model import output_row
 from walkqp.mpc.ocp import WindowOCP, stage_matrices
 from walkqp.mpc.qp import WindowLayout, WindowQP
+from walkqp.mpc.sampling import SamplingError
 
 CONDENSED = "condensed"
 SPARSE = "sparse"
@@ -427,6 +428,23 @@ class FormBuilder:
             offsets=np.asarray(f.offsets, dtype=float),
             fixed=np.zeros((n_fixed, 2)),
         )
+
+    def precompute_all(self) -> int:
+        """The form of every frame of the scenario's rollout (untimed), as WindowBuilder.precompute_all.
+
+        Returns the number of frames kept.
+        """
+        wb = self.builder
+        if self.kind == CONDENSED:
+            return wb.precompute_all()
+        dt = wb.scenario.sampling.control_dt
+        for t0, t_now in wb.window_times():
+            n_fixed = 0 if t_now is None else int(round((t_now - t0) / dt))
+            try:
+                self.frame(t0, t_now, n_fixed)
+            except SamplingError:
+                continue
+        return len(self._frames)
 
     def precompute(self, windows: list[WindowQP]) -> None:
         """Make the frames of ``windows`` before any timed build (untimed, like precompute_all)."""
