@@ -145,3 +145,69 @@ def test_an_outcome_maps_back_to_the_condensed_rows(rollouts):
     np.testing.assert_array_equal(c.z, z[F.row_map])
     np.testing.assert_array_equal(c.working_set, [2, 5])
     assert out.x.shape == (F.n_vars,)  # the form's own outcome is left as it was
+
+
+def _rows(backend, variant, formulation, times, steps=None):
+    return pd.DataFrame(
+        {
+            "window": range(len(times)),
+            "backend": backend,
+            "variant": variant,
+            "settings": "high_accuracy",
+            "formulation": formulation,
+            "success": True,
+            "time_median_s": times,
+            "step_s": steps if steps is not None else [t + 1e-5 for t in times],
+            "round": 0,
+        }
+    )
+
+
+def test_the_fastest_other_backend_is_taken_over_every_formulation():
+    from walkqp.report.forms import fastest_per_formulation
+    from walkqp.report.spread import fastest
+    from walkqp.report.tables import with_forms
+
+    w = with_forms(
+        pd.concat(
+            [
+                _rows("walkqp", "guess", "condensed", [1e-5] * 4),
+                _rows("quadprog", "hot", "condensed", [4e-4] * 4),
+                _rows("piqp", "cold", "partial:5", [3e-4] * 4),
+                _rows("osqp", "hot", "sparse", [5e-4] * 4, [2e-4] * 4),
+                _rows("clarabel", "cold", "sparse", [9e-4] * 4),
+            ],
+            ignore_index=True,
+        )
+    )
+    assert set(w["variant"]) == {"guess", "hot", "cold partial:5", "hot sparse", "cold sparse"}
+    assert fastest(w) == "piqp/cold partial:5"
+    assert fastest(w, variants=("hot",)) == "quadprog/hot"
+    assert fastest(w, "step_s") == "osqp/hot sparse"  # the step counts the form's own build
+    t = fastest_per_formulation(w, "high_accuracy").set_index("formulation")
+    assert list(t.index) == ["condensed", "sparse", "partial:5"]
+    assert t.loc["sparse", "fastest_solve"] == "osqp/hot" and t.loc["sparse", "entries"] == 2
+    assert t.loc["sparse", "fastest_step"] == "osqp/hot"
+    assert t.loc["condensed", "fastest_solve"] == "walkqp/guess"
+
+
+def test_the_per_formulation_figure_is_drawn_from_the_entry_medians(tmp_path):
+    from walkqp.report.figures import fig_forms
+    from walkqp.report.forms import entry_medians
+    from walkqp.report.tables import with_forms
+
+    w = with_forms(
+        pd.concat(
+            [
+                _rows("quadprog", "cold", "condensed", [1e-3] * 3),
+                _rows("piqp", "cold", "sparse", [2e-3] * 3),
+            ]
+        )
+    )
+    e = entry_medians(w, "high_accuracy")
+    assert set(zip(e["variant"], e["formulation"], strict=True)) == {
+        ("cold", "condensed"),
+        ("cold", "sparse"),
+    }
+    p = fig_forms(e, tmp_path / "forms.png", title="t")
+    assert p.is_file() and p.stat().st_size > 1000

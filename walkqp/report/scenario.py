@@ -11,6 +11,7 @@ import pandas as pd
 
 from walkqp.bench.files import write_text
 from walkqp.report import figures as F
+from walkqp.report.forms import entry_medians, fastest_table_markdown, formulation_order
 from walkqp.report.markdown import _Doc, _fmt, header_lines, md_table, summary_markdown
 from walkqp.report.tables import (
     FIGURE_DIR,
@@ -148,6 +149,18 @@ def _scenario_report(
             "Summary table",
             st.problems.get("summary", "summary.csv missing") + " and windows.csv is unusable",
         )
+    if windows is not None and "formulation" in windows:
+        doc.add(
+            "### Fastest entry per formulation",
+            "",
+            "The window QP in the form each backend was handed (condensed: U only, eq. 12; "
+            "sparse: multiple shooting; partial:M: blocks of M stages).  Step = the build of "
+            "that form from the new state + the solve.  Entries that solved fewer than half "
+            "the most-solved entry's windows, and walkqp's oracle and floor, are left out.",
+            "",
+        )
+        for s in settings_order(windows["settings"]):
+            doc.add(f"Settings `{s}`:", "", fastest_table_markdown(windows, s), "")
     if windows is not None:
         fails = windows[~windows["success"]]
         if len(fails):
@@ -238,6 +251,19 @@ def _scenario_report(
                     m, p, title=f"{st.name}: performance profile ({s})"
                 ),
             )
+        if "formulation" in windows:
+            for s in settings_order(windows["settings"]):
+                e = entry_medians(windows, s)
+                order = {f: i for i, f in enumerate(formulation_order(e["formulation"]))}
+                e = e.assign(_k=e["formulation"].map(order)).sort_values("_k", kind="stable")
+                doc.figure(
+                    folder,
+                    f"{fig}/forms_{s}.png",
+                    f"Median solve and step time per backend, grouped by the form of the window QP, settings {s} (log scale)",
+                    lambda p, e=e, s=s: F.fig_forms(
+                        e, p, title=f"{st.name}: solve and step per formulation ({s})"
+                    ),
+                )
         acc = _accuracy_entries(windows)
         doc.figure(
             folder,

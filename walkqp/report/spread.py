@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from walkqp.report.tables import HIGH, bool_column
+from walkqp.report.tables import HIGH, base_variant, bool_column
 
 
 @dataclass(frozen=True)
@@ -153,12 +153,18 @@ def fastest(
     exclude_backend: str = "walkqp",
     variants: tuple[str, ...] | None = None,
 ) -> str:
-    """The ``"backend/variant"`` with the smallest median ``column`` (successful windows)."""
+    """The ``"backend/variant"`` with the smallest median ``column`` (successful windows).
+
+    Entries are (backend, variant, formulation): a report's variant names its
+    form (``"cold partial:5"``, :func:`walkqp.report.tables.formed_variant`),
+    so the fastest is taken over every form; ``variants`` selects by the
+    variant itself (``("hot",)`` keeps ``"hot"`` and ``"hot sparse"``).
+    """
     if windows is None or windows.empty or column not in windows:
         return ""
     w = windows[(windows["settings"] == settings) & (windows["backend"] != exclude_backend)]
     if variants is not None:
-        w = w[w["variant"].isin(variants)]
+        w = w[w["variant"].map(base_variant).isin(variants)]
     w = w[bool_column(w["success"])]
     if w.empty:
         return ""

@@ -194,8 +194,46 @@ class ScenarioTables:
         return [int(p["window"]) for p in pushes if isinstance(p, dict) and "window" in p]
 
 
+CONDENSED = "condensed"
+
+
+def formed_variant(variant: str, formulation: Any) -> str:
+    """The report's name of a variant in a formulation: ``"cold"``, ``"cold partial:5"``.
+
+    An entry of a report is (backend, variant, formulation); the condensed
+    form keeps the plain variant name, so results that predate formulations
+    read as before.
+    """
+    f = formulation if isinstance(formulation, str) and formulation else CONDENSED
+    return str(variant) if f == CONDENSED else f"{variant} {f}"
+
+
+def base_variant(variant: str) -> str:
+    """The variant of a report entry without its formulation (``"hot sparse"`` -> ``"hot"``)."""
+    return str(variant).split(" ", 1)[0]
+
+
+def with_forms(df: pd.DataFrame) -> pd.DataFrame:
+    """A windows or summary table with each entry named by (backend, variant, formulation).
+
+    ``variant`` becomes :func:`formed_variant` (``"cold partial:5"``) and the
+    ``formulation`` column is filled (``"condensed"`` for tables without one).
+    """
+    df = df.copy()
+    forms = df["formulation"] if "formulation" in df else pd.Series(CONDENSED, index=df.index)
+    forms = forms.where(forms.notna() & (forms.astype(str) != ""), CONDENSED).astype(str)
+    df["formulation"] = forms
+    df["variant"] = [formed_variant(v, f) for v, f in zip(df["variant"], forms, strict=True)]
+    return df
+
+
 def load_tables(out_dir: Path, name: str) -> ScenarioTables:
-    """Read every table of ``out_dir/name``; problems are recorded, never raised."""
+    """Read every table of ``out_dir/name``; problems are recorded, never raised.
+
+    The windows and summary tables name each entry by its formulation too
+    (:func:`with_forms`): every per-entry table and figure of a report keeps
+    a backend's forms apart.
+    """
     folder = Path(out_dir) / name
     st = ScenarioTables(name, folder)
     for table in TABLES:
@@ -203,6 +241,8 @@ def load_tables(out_dir: Path, name: str) -> ScenarioTables:
         if df is not None and table == "windows":
             df = df.copy()
             df["success"] = bool_column(df["success"])
+        if df is not None and table in ("windows", "summary"):
+            df = with_forms(df)
         setattr(st, table, df)
         if why:
             st.problems[table] = why

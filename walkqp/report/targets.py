@@ -6,14 +6,17 @@ side in one run; its spread comes from :func:`walkqp.report.spread.ratio`
 (min-max over rounds when both entries ran in rounds, else a paired
 bootstrap interval over windows) and the row says which.  The *step* is the
 controller's whole update: the window built from the new state plus the
-solve (``step_s``).  "The fastest other backend" is the non-walkqp entry with
-the smallest median of the compared quantity (its hot variant where the
-target says so), among entries that solved at least half the windows.
+solve (``step_s``).  "The fastest other backend" is the non-walkqp
+(backend, variant, formulation) with the smallest median of the compared
+quantity (a hot variant where the target says so), among entries that
+solved at least half the windows: a backend on the sparse or a partially
+condensed form counts with the build of that form (:mod:`walkqp.mpc.forms`).
 
-Targets (the control-step issue):
+Targets (the control-step issue and issue 20's fair headline):
 
-- walkqp guess step <= 0.1 x the fastest other backend's step (dense build +
-  its hot solve) on the constant-sampling scenarios, <= 0.3 x on the variable ones;
+- walkqp guess step <= 0.1 x the fastest step of any other (backend, variant,
+  formulation) (its window build + its solve) on the constant-sampling
+  scenarios, <= 0.3 x on the variable ones;
 - the dense window build <= 0.25 x the fastest native hot solve (nominal);
 - walkqp guess <= 1.2 x oracle (every scenario); oracle <= 1.5 x floor (nominal);
 - worst case: walkqp guess p99 <= the fastest other backend's hot median (every scenario);
@@ -31,7 +34,7 @@ import pandas as pd
 
 from walkqp.backends import QPSOLVERS_BACKENDS
 from walkqp.report.spread import NOT_COMPUTED, Ratio, fastest, ratio
-from walkqp.report.tables import BUILTIN, HIGH, entry_rows, load_tables
+from walkqp.report.tables import BUILTIN, HIGH, base_variant, entry_rows, load_tables
 from walkqp.report.verdicts import _check, _Claim
 
 CONSTANT = ("nominal", "perturbed", "fast")
@@ -62,7 +65,8 @@ def _claim(
 
 
 def _qpsolvers_only(w: pd.DataFrame) -> pd.DataFrame:
-    return w[w["backend"].isin(QPSOLVERS_BACKENDS) & w["variant"].isin(("cold", "warm"))]
+    base = w["variant"].map(base_variant)
+    return w[w["backend"].isin(QPSOLVERS_BACKENDS) & base.isin(("cold", "warm"))]
 
 
 def _native_dense(w: pd.DataFrame) -> pd.DataFrame:
@@ -79,14 +83,15 @@ def speed_targets(out_dir: str | Path) -> list[_Claim]:
             continue
         G, O, F = "walkqp/guess", "walkqp/oracle", "walkqp/floor"
         hot = fastest(w, "time_median_s", variants=("hot",))
-        step_other = fastest(w, "step_s", variants=("hot",))
+        step_other = fastest(w, "step_s")
         limit = 0.1 if name in CONSTANT else 0.3
         out.append(
             _claim(
-                f"Step (build + solve) walkqp guess / fastest other backend's hot step ({name})",
+                "Step (build + solve) walkqp guess / fastest other (backend, variant, formulation)"
+                f" step ({name})",
                 f"<= {limit} (project target)",
                 ratio(w, G, step_other, "step_s") if step_other else NOT_COMPUTED,
-                f"median step_s, {G} / {step_other or 'no hot entry'}",
+                f"median step_s, {G} / {step_other or 'no other entry'}",
                 name,
                 lambda m, lim=limit: m <= lim,
             )

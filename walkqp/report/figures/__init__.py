@@ -3,11 +3,13 @@
 - :mod:`.style` -- colours, line styles, the canvas shared by all figures;
 - :mod:`.paper` -- the paper's Figs. 1-4;
 - :mod:`.walk` -- the walk in the plane and against time;
-- :mod:`.solvers` -- solver times, performance profiles, accuracy against time.
+- :mod:`.solvers` -- solver times, performance profiles, accuracy against time;
+- :mod:`.forms` -- solve and step time per backend grouped by the window QP's form.
 
 This face re-exports them so that the reports can say ``F.fig_walk_plane``.
 """
 
+from walkqp.report.figures.forms import fig_forms
 from walkqp.report.figures.paper import (
     ActivePanel,
     PreviewWindow,
@@ -47,6 +49,7 @@ __all__ = [
     "fig_accuracy_time",
     "fig_active_constraints",
     "fig_active_set_changes",
+    "fig_forms",
     "fig_performance_profile",
     "fig_preview_window",
     "fig_solver_times",

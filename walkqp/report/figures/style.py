@@ -68,21 +68,26 @@ def backend_order(backends: Iterable[str]) -> list[str]:
     return sorted(names, key=lambda b: (rank.get(b, len(rank)), b))
 
 
+def _base(variant: str) -> str:
+    # a report names a variant in another form "cold partial:5" (walkqp.report.tables.formed_variant)
+    return str(variant).split(" ", 1)[0]
+
+
 def variant_order(variants: Iterable[str]) -> list[str]:
-    """Distinct variants: cold, guess, warm, hot, oracle, then the others sorted."""
+    """Distinct variants: cold, guess, warm, hot, oracle, then the others sorted (each form after)."""
     names = list(dict.fromkeys(str(v) for v in variants))
     rank = {v: i for i, v in enumerate(("cold", "guess", "warm", "hot", "oracle", "floor"))}
-    return sorted(names, key=lambda v: (rank.get(v, len(rank)), v))
+    return sorted(names, key=lambda v: (rank.get(_base(v), len(rank)), v != _base(v), v))
 
 
 def variant_style(variant: str) -> str:
     """Line style of a variant (cold solid, guess/warm dashed, hot/oracle dotted)."""
-    return _VARIANT_STYLE.get(variant, "-.")
+    return _VARIANT_STYLE.get(_base(variant), "-.")
 
 
 def variant_marker(variant: str) -> str:
     """Marker of a variant."""
-    return _VARIANT_MARKER.get(variant, "v")
+    return _VARIANT_MARKER.get(_base(variant), "v")
 
 
 def _figure(width: float, height: float) -> Figure:
