@@ -100,3 +100,58 @@ def time_builds(
         if enabled:
             gc.enable()
     return out
+
+
+def compare_builds(
+    ro: Rollout, formulations: Iterable[str], repeats: int = 5
+) -> dict[str, tuple[float, float, float, float]]:
+    """Each form's build against the condensed (dense) build, side by side on every window of ``ro``.
+
+    Returns ``{path: (median build s, median of the per-window ratio to the
+    dense build, its 5th and 95th percentiles)}`` from :func:`time_builds`.
+    """
+    indices = [w.qp.index for w in ro.windows if w.qp is not None]
+    t = time_builds(ro, indices, repeats, formulations)
+    dense = np.array([t["dense"][i] for i in indices])
+    out = {}
+    for path, by in t.items():
+        x = np.array([by[i] for i in indices])
+        r = x / dense
+        out[path] = (
+            float(np.median(x)),
+            float(np.median(r)),
+            float(np.percentile(r, 5)),
+            float(np.percentile(r, 95)),
+        )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m walkqp.bench.buildtime [SCENARIO] [FORM ...]``: the build of each form against the dense one.
+
+    Builds every recorded window of the scenario's reference rollout (default
+    nominal) in every form (default sparse, partial:5, partial:15, partial:25),
+    5 times each, alternately, and prints the median build and the median
+    per-window ratio to the condensed build with its 5-95 % range.
+    """
+    import sys
+
+    from walkqp.mpc.closedloop import rollout
+    from walkqp.mpc.scenario import load_scenario
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    name = args.pop(0) if args else "nominal"
+    forms = args or ["sparse", "partial:5", "partial:15", "partial:25"]
+    ro = rollout(load_scenario(name))
+    res = compare_builds(ro, forms)
+    n = sum(w.qp is not None for w in ro.windows)
+    print(f"{name}: {n} windows x 5 builds per path, side by side")
+    for path, (med, r, lo, hi) in res.items():
+        print(
+            f"  {path:<11} median {med * 1e6:7.2f} us   / dense {r:.3f} [p5 {lo:.3f}, p95 {hi:.3f}]"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -12,6 +12,10 @@ module             what it holds
                    everything that depends only on the sampling precomputed
 ``ocp``            :class:`WindowOCP`: one window as stages (A_k, B_k, rows per
                    sample, weights, state), what every form of its QP assembles
+``sparse``         the multiple-shooting form: states and jerks, dynamics as rows
+``partial``        partial condensing in blocks of M stages
+``assembly``       what a form fills in: shared matrices, the state's affine part
+``forms``          formulation names, :class:`FormedQP`, :class:`FormBuilder`
 ``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows
 =================  ==========================================================
 
