@@ -260,9 +260,9 @@ def test_every_linked_figure_exists_and_is_a_valid_png(run: Path) -> None:
             img = mpimg.imread(p)
             assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 300
             n_figs += 1
-    # nominal: 2 profiles x (times, profile) + accuracy, changes, active, walk x 2 = 9;
-    # perturbed and variable have one profile (7 each); the paper: Figs. 2-4 (Fig. 1 needs rollouts)
-    assert n_figs == 9 + 7 + 7 + 3
+    # nominal: 2 profiles x (times, profile, forms) + accuracy, changes, active, walk x 2 = 11;
+    # perturbed and variable have one profile (8 each); the paper: Figs. 2-4 (Fig. 1 needs rollouts)
+    assert n_figs == 11 + 8 + 8 + 3
     readme = (run / "README.md").read_text()
     for n in ("nominal", "perturbed", "variable"):
         assert f"]({n}/report.md)" in readme
