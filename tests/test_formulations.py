@@ -211,3 +211,31 @@ def test_the_per_formulation_figure_is_drawn_from_the_entry_medians(tmp_path):
     }
     p = fig_forms(e, tmp_path / "forms.png", title="t")
     assert p.is_file() and p.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("backend", ["osqp", "piqp"])
+def test_a_hot_adapter_on_formed_windows_solves_them_repeatably(rollouts, backend):
+    from walkqp.backends.registry import make_adapter
+
+    ro = rollouts("fast")  # fixed jerks (16c): every sub-step its own equality rows
+    form = "sparse" if backend == "osqp" else "partial:5"  # OSQP: fewer iterations on sparse
+    extra = {"formulation": form, "max_iter": 50000, "eps_abs": 1e-6}
+    if backend == "piqp":
+        extra = {"formulation": form}
+    ad = make_adapter(backend, "hot", "high_accuracy", 30.0, extra)
+    fb = FormBuilder(ro.builder, form)
+    prev = prev_F = None
+    setups = []
+    for rec in ro.windows[:6]:
+        F = fb.rebuild(rec.qp)
+        a, b = ad.solve(F, prev, prev_F), ad.solve(F, prev, prev_F)
+        assert a.found, (backend, rec.qp.name, a.status, a.reason)
+        if backend == "piqp":
+            assert a.iterations == b.iterations  # repeatable
+        else:  # OSQP's adaptive rho interval follows its clock: the same point, not the same count
+            np.testing.assert_allclose(a.x, b.x, atol=1e-5)
+        np.testing.assert_allclose(F.jerks(a.x), rec.x, atol=1e-4 if backend == "osqp" else 1e-6)
+        ad.commit(F, a)
+        setups.append(a.info["setup"])
+        prev, prev_F = a, F
+    assert setups[0] and not any(setups[4:])  # one setup per sequence and row space

@@ -12,8 +12,9 @@ lists the solver in ``qpsolvers.sparse_solvers`` (OSQP, Clarabel, PIQP's and
 ProxQP's sparse back ends, QPALM, SCS, ECOS, HiGHS, Gurobi, CVXOPT, KVXOPT,
 ...); the dense-only solvers (quadprog, qpmad, DAQP, qpOASES, the home-grown
 walkqp) take the condensed window only.  Of the native hot adapters, OSQP's
-has a sparse path (:mod:`walkqp.backends.osqp`); the others (ProxQP, PIQP,
-HiGHS, Gurobi, DAQP, qpmad, quadprog, qpOASES) are condensed only.
+and PIQP's have a sparse path (:mod:`walkqp.backends.osqp_formed`,
+:mod:`walkqp.backends.piqp_formed`); the others (ProxQP, HiGHS, Gurobi, DAQP,
+qpmad, quadprog, qpOASES) are condensed only.
 
 A backend that reads the window's OCP itself (:func:`walkqp.mpc.ocp.describe`,
 e.g. HPIPM) registers with ``mode="own"``: it is handed the condensed
@@ -31,6 +32,7 @@ from walkqp.mpc.forms import CONDENSED, parse_formulation
 #: native (backend, variant) pairs with a formed-window path, and the kinds they take
 _NATIVE: dict[tuple[str, str], tuple[tuple[str, ...], str]] = {
     ("osqp", "hot"): (("sparse", "partial"), "formed"),
+    ("piqp", "hot"): (("sparse", "partial"), "formed"),
 }
 
 #: qpsolvers variants (cold, warm): the runner forms the window

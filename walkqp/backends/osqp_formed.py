@@ -41,12 +41,12 @@ from walkqp.backends.warmstart import _ShiftCache, _warm_duals, shift_primal
 class _Space:
     """The row space of one setup: slots, fixed-jerk rows, dynamics rows, and the data map."""
 
-    def __init__(self, qp: Any, p_max: int, f_cap: int) -> None:
+    def __init__(self, qp: Any, p_max: int, f_cap: int, equalities: bool = True) -> None:
         st = qp.precomputed
         pat = st.row_pattern
         N, n = st.N, qp.n_vars
         nf = int(qp.layout.n_fixed)
-        A = qp.A
+        A = qp.A if equalities else None
         meq = 0 if A is None else A.shape[0]
         dyn = None if A is None or meq == 2 * nf else spa.csr_matrix(A[: meq - 2 * nf])
         self.key = (qp.sampling_id, qp.formulation, n, p_max, f_cap, qp.P.nnz, self._dyn_nnz(qp))
@@ -98,7 +98,7 @@ class _Space:
         return self.key == (*key, self._dyn_nnz(qp))
 
     def vectors(self, qp: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(l, u, Ax, slot of each polygon row) of window ``qp``."""
+        """(l, u, Ax, slot of each polygon row) of window ``qp`` (the slots' unused values zero)."""
         lay = qp.layout
         slot = np.asarray(lay.row_sample) * self.p_max + np.asarray(lay.row_edge)
         G = spa.csr_matrix(qp.G)
@@ -115,7 +115,7 @@ class _Space:
         l = np.full(self.rows, -np.inf)
         u = np.full(self.rows, np.inf)
         u[slot] = qp.h
-        nf = int(lay.n_fixed)
+        nf = int(lay.n_fixed) if self.f_cap else 0  # no fixed-jerk rows in a slots-only space
         if nf:
             f0 = self.n_slots
             vals = qp.b[qp.n_eq - 2 * nf :]

@@ -31,6 +31,9 @@ Timings mirror the qpsolvers split of the cold variant (``setup`` in
 around ``solve()`` only; ``update()`` (or ``setup()`` on setup windows) and
 the padding go to ``build_s`` (``info``: ``update_s``, ``solve_only_s``).
 
+On a formed window (``sparse``, ``partial:M``) hot reuses a
+``piqp.SparseSolver`` per sequence instead (:mod:`walkqp.backends.piqp_formed`).
+
 Repeatability: PIQP's ``solve`` starts from its own initial point whatever
 the previous call did, and ``update`` overwrites every window-dependent
 array, so repeats are independent.
@@ -92,13 +95,17 @@ class PiqpHotAdapter(BaseAdapter):
         self.reset()
 
     def reset(self) -> None:
+        self._formed: Any = None
         self._solver: Any = None
         self._hess = _HessianCache()
         self._cap = 0
         self._meq = -1
 
     def _new_solver(self) -> Any:
-        s = self._piqp.DenseSolver()
+        return self._configure(self._piqp.DenseSolver())
+
+    def _configure(self, s: Any) -> Any:
+        """``s`` (a dense or sparse PIQP solver) with this adapter's settings."""
         for key, val in self.solver_kwargs.items():
             if key == "verbose":
                 continue
@@ -113,6 +120,12 @@ class PiqpHotAdapter(BaseAdapter):
         self, qp: WindowQP, previous: SolveOutcome | None, previous_qp: WindowQP | None
     ) -> SolveOutcome:
         piqp = self._piqp
+        if getattr(qp, "formulation", "condensed") != "condensed":
+            if self._formed is None:
+                from walkqp.backends.piqp_formed import FormedPiqp
+
+                self._formed = FormedPiqp(piqp, self._configure)
+            return self._formed.solve(qp)
         tb = time.perf_counter_ns()
         n, m, meq = qp.n_vars, qp.n_ineq, qp.n_eq
         setup = (
