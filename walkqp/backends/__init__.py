@@ -20,6 +20,10 @@ module            what it holds
 ``quadprog`` ...  one native hot adapter per solver (quadprog, qpmad, osqp,
                   proxqp, daqp, qpoases, highs, piqp, gurobi)
 ``info``          per backend: license, what hot reuses, the budgets it honours
+``formulations``  which form of the window (condensed, sparse, partial:M) each
+                  (backend, variant) takes
+``osqp_formed``   OSQP and PIQP hot on the sparse and partially condensed forms
+``piqp_formed``   (a row space of slots per sample, one setup per sequence)
 ``walkqp``        the home-grown primal active-set solver with the paper's hot start
 ``registry``      (backend, variant) -> factory; :func:`make_adapter`
 ``isolation``     every adapter but the home-grown one in a worker process
