@@ -115,7 +115,8 @@ _INFO = (
         "osqp",
         "Apache-2.0",
         "ADMM",
-        "setup once (KKT factorization), update + warm_start(x, y) per window",
+        "setup once (KKT factorization), update + warm_start(x, y) per window; sparse and "
+        "partial forms: one setup per sequence over a row space per sample",
         "max_iter",
         "time_limit",
     ),
@@ -133,7 +134,8 @@ _INFO = (
         "piqp",
         "BSD-2-Clause",
         "proximal interior point",
-        "one DenseSolver per sequence, update per window (setup reuse, no warm start)",
+        "one DenseSolver per sequence, update per window (setup reuse, no warm start); "
+        "sparse and partial forms: one SparseSolver per sequence and n_fixed",
         "max_iter",
         "",
     ),
