@@ -332,7 +332,7 @@ def _summary_text(summary) -> str:
         key=lambda c: c.map({"high_accuracy": 0, "default": 1}) if c.name == "settings" else c,
     )
     lines = [
-        f"  {'backend':<10} {'variant':<7} {'settings':<13} {'success':>7} {'median':>10} {'p95':>10} {'x fastest':>9}"
+        f"  {'backend':<10} {'variant':<7} {'settings':<13} {'form':<10} {'success':>7} {'median':>10} {'p95':>10} {'x fastest':>9}"
     ]
     for prof, g in s.groupby("settings", sort=False):
         # ratios to the fastest real solver: walkqp oracle and floor start from the known answer
@@ -343,8 +343,9 @@ def _summary_text(summary) -> str:
         for _, r in g.iterrows():
             ratio = r["time_median_s"] / best if best and best == best else math.nan
             lines.append(
-                f"  {r['backend']:<10} {r['variant']:<7} {prof:<13} {r['success_rate']:>7.1%} "
-                f"{_us(r['time_median_s']):>10} {_us(r['time_p95_s']):>10} {_num(ratio, '.1f'):>9}"
+                f"  {r['backend']:<10} {r['variant']:<7} {prof:<13} {r.get('formulation', 'condensed'):<10} "
+                f"{r['success_rate']:>7.1%} {_us(r['time_median_s']):>10} {_us(r['time_p95_s']):>10} "
+                f"{_num(ratio, '.1f'):>9}"
             )
     return "\n".join(lines)
 

@@ -173,9 +173,12 @@ def explain(
 
 
 def _entries(df: pd.DataFrame) -> pd.Series:
-    """``"backend (variant, settings[, budget B])"`` per row."""
+    """``"backend (variant, settings[, formulation F][, budget B])"`` per row."""
     text = df["backend"].astype(str) + " (" + df["variant"].astype(str) + ", "
     text += df["settings"].astype(str)
+    if "formulation" in df:
+        f = df["formulation"].astype(str)
+        text += (", " + f).where(~f.isin(("condensed", "", "nan")), "")
     if "budget" in df:
         b = df["budget"].astype(str)
         text += b.where(b.isin(("none", "", "nan")), ", budget " + b).where(

@@ -29,6 +29,7 @@ from walkqp.bench.budgeted import BUDGET_COLUMNS, BUDGET_DEFAULTS
 from walkqp.bench.metrics import TOLERANCES, evaluate
 from walkqp.bench.plan import Combination
 from walkqp.bench.reasons import explain
+from walkqp.mpc.forms import CONDENSED
 from walkqp.mpc.qp import WindowQP
 
 COLUMNS = [
@@ -67,6 +68,8 @@ COLUMNS = [
     *BUDGET_COLUMNS,
     # why a failed row failed: one of walkqp.bench.reasons.RULES ("" for a success)
     "failed_rule",
+    # the form of the window QP the backend was handed (walkqp.mpc.forms)
+    "formulation",
 ]
 
 
@@ -89,6 +92,7 @@ SUMMARY_COLUMNS = [
     "step_median_s",
     "step_p99_s",
     "harness_median_s",
+    "formulation",
 ]
 
 
@@ -197,6 +201,7 @@ def make_row(
         "time_flag": flag,
         **{**BUDGET_DEFAULTS, **(budget_fields or {})},
         "failed_rule": rule,
+        "formulation": getattr(combo, "formulation", CONDENSED),
     }
 
 
@@ -231,7 +236,10 @@ def failure_text(
 
 
 def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
-    """Per (backend, variant, settings): success, time statistics, iterations.
+    """Per (backend, variant, settings, formulation): success, time statistics, iterations.
+
+    Rows without a ``formulation`` column (tables that predate it) are the
+    condensed form.
 
     Times are the per-window medians over repeats.  ``time_shgeom_s`` is the
     shifted geometric mean ``exp(mean(log(t + s))) - s`` with s =
@@ -246,9 +254,10 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
         return pd.DataFrame(columns=SUMMARY_COLUMNS)
     # closed loop under several budgets: one summary row per budget, too
     by_budget = "budget" in df and df["budget"].nunique() > 1
-    keys = ["backend", "variant", "settings"] + (["budget"] if by_budget else [])
+    df = with_formulation(df)
+    keys = ["backend", "variant", "settings", "formulation"] + (["budget"] if by_budget else [])
     for key, g in df.groupby(keys, sort=False):
-        b, v, s = key[:3]
+        b, v, s, f = key[:4]
         ok = g[g["success"].astype(bool)]
         t_ok = ok["time_median_s"].astype(float)
         t_all = np.where(g["success"].astype(bool), g["time_median_s"].astype(float), time_limit)
@@ -273,10 +282,21 @@ def summarize(df: pd.DataFrame, time_limit: float = 1.0) -> pd.DataFrame:
                 "objective_error_max": float(err.max()) if err.notna().any() else math.nan,
                 **step_statistics(g, ok),
                 "harness_median_s": _harness_median(ok),
-                **({"budget": key[3]} if by_budget else {}),
+                "formulation": f,
+                **({"budget": key[4]} if by_budget else {}),
             }
         )
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS + (["budget"] if by_budget else []))
+
+
+def with_formulation(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with a ``formulation`` column: ``"condensed"`` where a table predates it or left it empty."""
+    if "formulation" in df and not df["formulation"].isna().any():
+        return df
+    df = df.copy()
+    col = df["formulation"] if "formulation" in df else pd.Series(index=df.index, dtype=object)
+    df["formulation"] = col.fillna(CONDENSED).replace("", CONDENSED)
+    return df
 
 
 def step_statistics(rows: pd.DataFrame, ok: pd.DataFrame) -> dict[str, float]:

@@ -22,7 +22,7 @@ from walkqp.bench.plan import RunConfig, expand
 from walkqp.bench.reasons import failure_notes
 from walkqp.bench.replay import replay
 from walkqp.bench.rollouts import closed_loop
-from walkqp.bench.rows import COLUMNS, summarize
+from walkqp.bench.rows import COLUMNS, summarize, with_formulation
 from walkqp.bench.solversets import SolverSet
 from walkqp.mpc.closedloop import Rollout, quadprog_solver, rollout
 from walkqp.mpc.scenario import Scenario, to_toml
@@ -90,9 +90,9 @@ def run_scenario(
             replay(sc, ro, combos, cfg, journal)
     finally:
         journal.close()
-    df = pd.DataFrame(journal.rows, columns=COLUMNS)
+    df = with_formulation(pd.DataFrame(journal.rows, columns=COLUMNS))
     df = df.sort_values(
-        ["backend", "variant", "settings", "budget", "window"], kind="stable"
+        ["backend", "variant", "settings", "formulation", "budget", "window"], kind="stable"
     ).reset_index(drop=True)
     # the shifted geometric mean counts a failed window at the time limit; without one, at
     # qpbenchmark's runtime tolerance (10 s)
@@ -102,7 +102,10 @@ def run_scenario(
     write_csv(folder / "summary.csv", summary)
     journal.path.unlink(missing_ok=True)
     messages += failure_notes(df, sc.name)  # grouped by the rule the rows failed
-    for (b, v, s, _), g in df.groupby(["backend", "variant", "settings", "budget"], sort=False):
+    keys = ["backend", "variant", "settings", "budget", "formulation"]
+    for (b, v, s, _, form), g in df.groupby(keys, sort=False):
+        if form != "condensed":
+            s = f"{s}, {form}"
         flag = g["time_flag"]  # "" or NaN (a resumed journal's empty cell): not flagged
         flagged = g[flag.notna() & (flag.astype(str) != "")]
         if len(flagged):
