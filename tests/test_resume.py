@@ -18,6 +18,7 @@ import pytest
 
 from walkqp.mpc.closedloop import quadprog_solver
 from walkqp.solver import compiled, feasible, first_iteration, solve_active_set, structured
+from walkqp.solver.dependence import threshold
 from walkqp.solver.resume import resume, resume_scratch
 from walkqp.solver.sampled import SampledRows
 
@@ -135,6 +136,7 @@ def test_incremental_independence_takes_the_decisions_of_the_full_test(rollouts)
     the grown factor must refuse the third as the from-scratch test does, and stay
     the Cholesky factor of S on the rows it accepted."""
     rng = np.random.default_rng(5)
+    thr = threshold(1e-10)  # the kernels take the rule's threshold, not dep_tol
     for name in ("nominal", "fast", "variable"):
         for w in rollouts(name).windows[::25]:
             qp = w.qp
@@ -153,16 +155,16 @@ def test_incremental_independence_takes_the_decisions_of_the_full_test(rollouts)
             S, wx, wy, idx = np.empty((kt, kt)), np.empty(kt), np.empty(kt), np.empty(kt, np.int64)
             L, lx, ly, lidx = np.empty((kt, kt)), np.empty(kt), np.empty(kt), np.empty(kt, np.int64)
             compiled._assemble(B, R, Q, ks, nrm, W_ref, 0, nf, L, lx, ly, lidx)
-            assert compiled._cholesky(L, me)
+            assert compiled._cholesky(L, me, 0.0)
             kw = 0
             refused = 0
             for c in cands:
                 c = int(c)
                 full = structured._independent(
-                    B, R, Q, ks, nrm, W_ref, kw, nf, c, 1e-10, S, wx, wy, idx
+                    B, R, Q, ks, nrm, W_ref, kw, nf, c, thr, S, wx, wy, idx
                 )
                 grown = structured._append_row(
-                    B, R, Q, ks, nrm, me + kw, nf, c, 1e-10, L, lx, ly, lidx
+                    B, R, Q, ks, nrm, me + kw, nf, c, thr, L, lx, ly, lidx
                 )
                 assert full == grown, (name, qp.index, c)
                 if full:

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from walkqp.solver.degenerate import _resolve_vertex
+from walkqp.solver.dependence import DEP_TOL, independent, threshold
 from walkqp.solver.linalg import (
     _INF,
     _cholesky,
@@ -71,7 +72,7 @@ def solve_active_set(
     time_limit: float | None = None,
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
-    dep_tol: float = 1e-10,
+    dep_tol: float = DEP_TOL,
     step_tol: float = 1e-12,
     chol_inv: np.ndarray | None = None,
 ) -> ActiveSetResult:
@@ -122,7 +123,9 @@ def solve_active_set(
     dep_tol : float
         Linear-dependence threshold on ``||v_perp|| / ||v||`` (sine of the
         angle, in the metric of P^{-1}, between a new row and the span of the
-        working set).
+        working set): a row is dependent when ``||v_perp||^2 <= (dep_tol^2 +
+        64 eps) ||v||^2``, the rule of :mod:`walkqp.solver.dependence` (with its
+        rounding floor, so that the verdict does not depend on the BLAS kernel).
     step_tol : float
         The subproblem step p = x_W - x is zero when ``||p||_inf <= step_tol *
         max(1, ||x||_inf)``; x is then set to x_W.
@@ -138,6 +141,7 @@ def solve_active_set(
     ActiveSetResult
     """
     tstart = _perf()
+    dep_thr = threshold(dep_tol)
     q = np.asarray(q, dtype=float)
     if q.ndim != 1:
         q = q.reshape(-1)
@@ -347,7 +351,7 @@ def solve_active_set(
                             v = _dtrsv(T, G[i], lower=low, trans=tr_solve_L)
                         else:
                             v = Li @ G[i]
-                        nv = math.sqrt(_ddot(v, v))
+                        nv2 = _ddot(v, v)
                         h1 = None
                         if k:
                             Qk = Q[:, :k]
@@ -356,8 +360,9 @@ def solve_active_set(
                             h2 = Qk.T @ v
                             v -= Qk @ h2
                             h1 += h2
-                        rho = math.sqrt(_ddot(v, v))
-                        if not rho > dep_tol * nv or k >= kcap:
+                        rho2 = _ddot(v, v)
+                        rho = math.sqrt(rho2)
+                        if k >= kcap or not independent(rho2, nv2, dep_thr):
                             rat[j] = -_INF
                             continue
                         blk, alpha, vnew = i, a, (v, h1, rho)

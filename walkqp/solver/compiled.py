@@ -38,6 +38,8 @@ import math
 import numpy as np
 from numba import njit, types
 
+from walkqp.solver.dependence import DEP_TOL, threshold
+
 # explicit signatures: compiled (or loaded from numba's cache) at import, never in a
 # timed solve.  Each kernel has two: the window's row layout (row samples, normals,
 # edges, polygons) read-only, as windows built in this process share it frozen
@@ -96,13 +98,21 @@ def _assemble(B, R, Q, ks, nrm, W, kw, n_fixed, S, wx, wy, idx):  # noqa: ANN001
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _cholesky(S, k):  # noqa: ANN001, ANN202
-    """In-place lower Cholesky of S[:k, :k]; False when not positive definite (dposv's test)."""
+def _cholesky(S, k, thr):  # noqa: ANN001, ANN202
+    """In-place lower Cholesky of S[:k, :k]; False when a pivot fails the dependence rule.
+
+    Pivot j is the squared distance of row j to the span of rows 0..j-1 (metric of
+    P^-1); with ``thr = dep_tol^2 + 64 eps`` (:func:`walkqp.solver.dependence.threshold`)
+    the rows are independent iff every ``pivot_j > thr S_jj``, the rule of
+    :mod:`walkqp.solver.dependence` (``thr = 0``: dposv's own test, pivots > 0, the
+    guard of a refactorisation of rows already admitted; a NaN fails either).
+    """
     for j in range(k):
-        s = S[j, j]
+        d = S[j, j]
+        s = d
         for p in range(j):
             s -= S[j, p] * S[j, p]
-        if not s > 0.0:
+        if not s > thr * d:  # walkqp.solver.dependence.independent
             return False
         s = math.sqrt(s)
         S[j, j] = s
@@ -170,12 +180,14 @@ def _first_core(
     n_fixed: int,
     feas_tol: float,
     dual_tol: float,
+    dep_thr: float,
     check: bool,
     x: np.ndarray,
     lam: np.ndarray,
     z: np.ndarray,
 ) -> tuple[int, float]:
-    """The body of :func:`first_subproblem` (its arguments; ``x``, ``lam``, ``z`` are outputs).
+    """The body of :func:`first_subproblem` (its arguments; ``x``, ``lam``, ``z`` are outputs;
+    ``dep_thr`` the threshold of the dependence rule, :func:`walkqp.solver.dependence.threshold`).
 
     Returns (code, objective); ``lam`` holds [y; z_W] (qpsolvers' signs) in its
     first ``2 n_fixed + len(W)`` entries and ``z`` the multipliers of every row.
@@ -214,7 +226,7 @@ def _first_core(
             zx += R[kr, j] * q[j]
             zy += R[kr, j] * q[N + j]
         t[c] = wx[c] * zx + wy[c] * zy + d[c]  # a_r . (Pzu x_n)_k + h_r
-    if not _cholesky(S, k):  # dposv's test: not positive definite (or NaN)
+    if not _cholesky(S, k, dep_thr):  # the dependence rule (not dposv's sign test alone)
         return SINGULAR, 0.0
     mu = t.copy()
     _chol_solve(S, k, mu)
@@ -299,6 +311,7 @@ _FIRST_ARGS = (
     types.int64,
     types.float64,
     types.float64,
+    types.float64,
     types.boolean,
     F1W,
     F1W,
@@ -324,6 +337,7 @@ def _first_subproblem(
     n_fixed,
     feas_tol,
     dual_tol,
+    dep_thr,
     check,
     x,
     lam,
@@ -331,7 +345,7 @@ def _first_subproblem(
 ):  # noqa: ANN001, ANN202
     """Kernel of :func:`first_subproblem`."""
     return _first_core(
-        q, h, b, B, R, Q, M, ks, nrm, W, n_fixed, feas_tol, dual_tol, check, x, lam, z
+        q, h, b, B, R, Q, M, ks, nrm, W, n_fixed, feas_tol, dual_tol, dep_thr, check, x, lam, z
     )
 
 
@@ -491,7 +505,8 @@ def _guess_rows(prev_ws, pack, rows, mark):  # noqa: ANN001, ANN202
 @njit(
     signatures(
         types.Tuple((types.int64, types.float64, types.int64)),
-        I1, I1, I1W, *_FIRST_ARGS[:9], types.int64, types.float64, types.float64, F1W, F1W, F1W,
+        I1, I1, I1W, *_FIRST_ARGS[:9], types.int64, types.float64, types.float64, types.float64,
+        F1W, F1W, F1W,
     ),
     cache=True, nogil=True, fastmath=True,
 )  # fmt: skip
@@ -511,6 +526,7 @@ def _guess_first(
     n_fixed,
     feas_tol,
     dual_tol,
+    dep_thr,
     x,
     lam,
     z,
@@ -524,8 +540,9 @@ def _guess_first(
     if kw < 0:
         return OUT_OF_RANGE, 0.0, 0
     code, obj = _first_core(
-        q, h, b, B, R, Q, M, ks, nrm, rows[:kw], n_fixed, feas_tol, dual_tol, True, x, lam, z
-    )
+        q, h, b, B, R, Q, M, ks, nrm, rows[:kw], n_fixed, feas_tol, dual_tol, dep_thr, True, x,
+        lam, z,
+    )  # fmt: skip
     return code, obj, kw
 
 
@@ -540,6 +557,7 @@ def first_subproblem(
     *,
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
+    dep_tol: float = DEP_TOL,
     check: bool = True,
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float]:
     r"""The equality-constrained subproblem on W in the walking structure, and its optimality test.
@@ -560,6 +578,8 @@ def first_subproblem(
     data : its :class:`walkqp.mpc.window.SamplingData` (``Hinv_block``,
         ``Pzu_Hinv``, ``Pzu_Hinv_Pzu``).
     working_set : (k,) intp array of rows of G.
+    feas_tol, dual_tol, dep_tol : as for :func:`walkqp.solver.equality.solve_working_set`
+        (W is refused, :data:`SINGULAR`, by the same dependence rule).
 
     Returns
     -------
@@ -575,7 +595,7 @@ def first_subproblem(
     code, obj = _first_subproblem(
         q, h, _EMPTY if b is None else b, data.Hinv_block, data.Pzu_Hinv, data.Pzu_Hinv_Pzu,
         structure.Pzu, structure.row_sample, structure.normals, W, n_fixed,
-        feas_tol, dual_tol, check, x, lam, z,
+        feas_tol, dual_tol, threshold(dep_tol), check, x, lam, z,
     )  # fmt: skip
     return code, x, lam, z, obj
 
@@ -614,6 +634,7 @@ def guess_first(
     *,
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
+    dep_tol: float = DEP_TOL,
     scratch: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """The guess of III-C from its precomputed tables, then :func:`first_subproblem` on it.
@@ -641,7 +662,7 @@ def guess_first(
     code, obj, kw = _guess_first(
         prev_ws, pack, rows, q, h, _EMPTY if b is None else b, data.Hinv_block, data.Pzu_Hinv,
         data.Pzu_Hinv_Pzu, structure.Pzu, structure.row_sample, structure.normals, n_fixed,
-        feas_tol, dual_tol, x, lam, z,
+        feas_tol, dual_tol, threshold(dep_tol), x, lam, z,
     )  # fmt: skip
     return code, x, lam, z, obj, (rows[:kw] if scratch is None else rows[:kw].copy())
 

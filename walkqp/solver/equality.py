@@ -5,7 +5,8 @@ working set W, done before any initial point exists: the subproblem solution
 x_W and its multipliers do not depend on x0, and when x_W is feasible with
 non-negative multipliers it is the optimum (one iteration, no change).  Its
 equality solve, :func:`solve_equality`, uses a precomputed P^{-1} through the
-Schur complement ``S = C P^{-1} C'`` (Cholesky, LAPACK ``dposv``).  A right
+Schur complement ``S = C P^{-1} C'`` (Cholesky, LAPACK ``dposv``, whose pivots
+decide, by the rule of :mod:`walkqp.solver.dependence`, whether W is independent).  A right
 guess thus costs one equality solve, one product with G and a sign test; a
 wrong one falls back to :func:`solve_active_set` from a feasible x0: from x_W
 itself when only a multiplier is negative (:func:`first_iteration`), else from
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from walkqp.solver.dependence import DEP_TOL, independent_pivots, threshold
 from walkqp.solver.linalg import _ddot, _dposv
 from walkqp.solver.result import ActiveSetResult
 
@@ -31,6 +33,7 @@ def solve_equality(
     b: np.ndarray | None,
     rows: np.ndarray,
     hess_inv: np.ndarray,
+    dep_tol: float = DEP_TOL,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     r"""One equality-constrained solve: ``min 1/2 x'Px + q'x  s.t.  C x = d``.
 
@@ -44,7 +47,12 @@ def solve_equality(
 
     so that ``P x + q + C' lambda = 0`` and ``C x = d``.  The products with
     P^{-1} are one matrix product ``[q'; C] P^{-1}`` (P^{-1} is read once) and
-    S is factorised by LAPACK ``dposv``.
+    S is factorised by LAPACK ``dposv``, S = U'U.  The rows are independent iff
+    every pivot passes the rule of :mod:`walkqp.solver.dependence`:
+    ``U_jj^2 > (dep_tol^2 + 64 eps) S_jj`` (U_jj^2 / S_jj is the squared relative
+    distance of row j, in the metric of P^{-1}, to the span of the rows before it).
+    dposv's own test (a pivot <= 0) is not enough: an exactly dependent row leaves
+    a pivot of a few eps S_jj whose sign is rounding, and depends on the BLAS kernel.
 
     Parameters
     ----------
@@ -55,12 +63,15 @@ def solve_equality(
         has one per axis).  The product ``[q'; C] P^{-1}`` is then one product of
         the (2(k+1), n/2) matrix whose rows are the two halves of each row with
         B: half the multiply-adds, a quarter of the matrix read.
+    dep_tol : float
+        The relative-distance tolerance of the dependence rule (module
+        :mod:`walkqp.solver.dependence`; the same default as every solver path).
 
     Returns
     -------
     (x, lambda, d) with lambda = [y; z_rows] in qpsolvers' sign convention
-    and d = [b; h_rows], or None when S is not numerically positive definite
-    (dependent rows).
+    and d = [b; h_rows], or None when the rows are dependent by the rule (S is
+    not positive definite by a margin).
     """
     n = q.shape[0]
     me = 0 if A is None else A.shape[0]
@@ -83,9 +94,13 @@ def solve_equality(
         return -HB[0], np.empty(0), d
     M = B[1:].dot(HB.T)  # [C x_n | S]
     t = M[:, 0] + d  # = -(C x_u - d)
-    _, mu, info = _dposv(M[:, 1:], t)  # mu = -lambda
+    S = M[:, 1:]
+    U, mu, info = _dposv(S, t)  # mu = -lambda
     if info != 0:
         return None
+    piv = U.diagonal()
+    if not independent_pivots(piv * piv, S.diagonal(), threshold(dep_tol)).all():
+        return None  # a row within the rounding floor (or dep_tol) of the span of those before
     x = HB[1:].T.dot(mu)
     x -= HB[0]
     np.negative(mu, out=mu)
@@ -103,6 +118,7 @@ def solve_working_set(
     hess_inv: np.ndarray,
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
+    dep_tol: float = DEP_TOL,
 ) -> ActiveSetResult | None:
     """The optimum if ``working_set`` is the optimal active set, else None.
 
@@ -110,7 +126,7 @@ def solve_working_set(
     """
     return first_iteration(
         q, G, h, A, b, working_set=working_set, hess_inv=hess_inv, feas_tol=feas_tol,
-        dual_tol=dual_tol,
+        dual_tol=dual_tol, dep_tol=dep_tol,
     )[0]  # fmt: skip
 
 
@@ -125,6 +141,7 @@ def first_iteration(
     hess_inv: np.ndarray,
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
+    dep_tol: float = DEP_TOL,
 ) -> tuple[ActiveSetResult | None, np.ndarray | None]:
     r"""The first iteration on a guessed working set W: the optimum if W is optimal, and
     else x_W as a start when only a multiplier rules it out.
@@ -161,12 +178,12 @@ def first_iteration(
     q, G, h, A, b :
         The QP as in :func:`solve_active_set` (G and h required).
     working_set : sequence of int
-        Candidate active inequality rows.  A repeated or dependent row makes S
-        singular: the answer is then None.
+        Candidate active inequality rows.  A repeated or dependent row (by the
+        rule of :mod:`walkqp.solver.dependence`) makes the answer None.
     hess_inv : (n, n) array, or its (n/2, n/2) block
         P^{-1}, precomputed (the paper pre-factorises H off-line); see
         :func:`solve_equality` for the block form.
-    feas_tol, dual_tol : float
+    feas_tol, dual_tol, dep_tol : float
         As in :func:`solve_active_set`.
 
     Returns
@@ -186,7 +203,7 @@ def first_iteration(
     me = 0 if A is None else A.shape[0]
     if me + len(wl) > q.shape[0]:
         return None, None  # more rows than variables: dependent
-    sol = solve_equality(q, G, h, A, b, W, hess_inv)
+    sol = solve_equality(q, G, h, A, b, W, hess_inv, dep_tol)
     if sol is None:
         return None, None
     x, lam, d = sol

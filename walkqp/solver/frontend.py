@@ -29,6 +29,7 @@ import scipy.sparse as spa
 from qpsolvers import Problem, Solution
 
 from walkqp.solver.activeset import solve_active_set
+from walkqp.solver.dependence import DEP_TOL
 from walkqp.solver.equality import first_iteration
 from walkqp.solver.linalg import _cholesky, _tri_handle
 from walkqp.solver.phase1 import _phase1_point
@@ -257,6 +258,7 @@ def solve_qp(
         res, start = first_iteration(
             q, Gs, hs, A, b, working_set=ws_sorted, hess_inv=hess_inv,
             feas_tol=feas_tol, dual_tol=float(options.get("dual_tol", 1e-10)),
+            dep_tol=float(options.get("dep_tol", DEP_TOL)),
         )  # fmt: skip
         if res is not None:
             phase1 = "working_set"

@@ -18,8 +18,9 @@ rows read ``V' u = h_W``:
 * **Adding** a row c: v = L^{-1} c is orthogonalised against Q by classical
   Gram-Schmidt with one re-orthogonalisation (CGS2); the new column of R is
   [Q'v; ||v_perp||] and the new column of Q is v_perp / ||v_perp||.  The row is
-  declared *linearly dependent* on the working set when
-  ``||v_perp|| <= dep_tol * ||v||`` and is then never added.
+  declared *linearly dependent* on the working set by the rule of
+  :mod:`walkqp.solver.dependence`, ``||v_perp||^2 <= (dep_tol^2 + 64 eps) ||v||^2``,
+  and is then never added.
 * **Removing** column j: the column is deleted from R, which becomes upper
   Hessenberg; Givens rotations (BLAS ``drot``) on rows j..k-1 of R restore the
   triangle and the same rotations are applied to columns j..k-1 of Q.
@@ -28,8 +29,9 @@ rows read ``V' u = h_W``:
   becomes a BLAS product.
 * The initial working set (equality rows first, then the guessed rows in the
   order given) is factorised in one go with LAPACK ``dgeqrf``/``dorgqr``;
-  ``|R_jj| <= dep_tol ||V_j||`` flags column j as dependent on the previous
-  ones, and such columns are dropped (the guess is not trusted).
+  ``R_jj^2 <= (dep_tol^2 + 64 eps) ||V_j||^2`` (the same rule) flags column j as
+  dependent on the previous ones, and such columns are dropped (the guess is not
+  trusted).
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ from typing import Any
 import numpy as np
 from scipy.linalg import blas as _blas
 from scipy.linalg import lapack as _lapack
+
+from walkqp.solver.dependence import independent_pivots, threshold
 
 _dtrsv = _blas.dtrsv
 
@@ -158,24 +162,26 @@ def _qr_columns(V: np.ndarray, dep_tol: float) -> tuple[np.ndarray, np.ndarray, 
     boolean mask of retained columns (``None`` when all are kept) and
     V[:, keep] = Q triu(R); only the upper triangle of R is meaningful (the
     strictly lower part holds LAPACK's Householder vectors, never read).
-    Column j is dependent on columns 0..j-1 when ``|R_jj| <= dep_tol ||V_j||``
-    (|R_jj| is its distance to their span).  Dropping a dependent column
+    Column j is dependent on columns 0..j-1 when ``R_jj^2 <= thr ||V_j||^2`` with
+    ``thr = dep_tol^2 + 64 eps`` (|R_jj| is its distance to their span; the rule
+    and its rounding floor are :mod:`walkqp.solver.dependence`'s).  Dropping a dependent column
     leaves the distances of the later ones unchanged, so all flagged columns
     are removed at once and the remaining ones refactorised.
     """
     nr, kk = V.shape
     nrm = np.einsum("ij,ij->j", V, V)
+    thr = threshold(dep_tol)
     qr, tau, _, _ = _dgeqrf(V)
     if kk <= nr:
         d = qr.diagonal()
-        keep = d * d > (dep_tol * dep_tol) * nrm
+        keep = independent_pivots(d * d, nrm, thr)
         if keep.all():
             R = qr[:kk, :kk].copy(order="F")
             return _dorgqr(qr, tau, overwrite_a=1)[0], R, None
     else:  # more columns than rows: the trailing ones are dependent
         d = np.zeros(kk)
         d[:nr] = qr.diagonal()
-        keep = d * d > (dep_tol * dep_tol) * nrm
+        keep = independent_pivots(d * d, nrm, thr)
     kept = int(keep.sum())
     if kept == 0:
         return np.empty((nr, 0), order="F"), np.empty((0, 0), order="F"), keep

@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit, types
 
 from walkqp.solver.compiled import F1, F1W, F2, I1, I1W, LAYOUT_F2, LAYOUT_I1, signatures
+from walkqp.solver.dependence import DEP_TOL, threshold
 from walkqp.solver.feasible import _point
 from walkqp.solver.result import ActiveSetResult
 from walkqp.solver.structured import (
@@ -76,7 +77,7 @@ def _resume(
     nrm,
     feas_tol,
     dual_tol,
-    dep_tol,
+    dep_thr,
     step_tol,
     max_iter,
     final,
@@ -111,7 +112,7 @@ def _resume(
     for i in range(nk):
         guess[i] = kept[i]
     code, obj = _solve_all(
-        q, h, b, B, R, Q, M, H1, ks, nrm, n_fixed, x, guess, feas_tol, dual_tol, dep_tol,
+        q, h, b, B, R, Q, M, H1, ks, nrm, n_fixed, x, guess, feas_tol, dual_tol, dep_thr,
         step_tol, max_iter, final, r, W, st, lam, z,
     )  # fmt: skip
     return code, obj, nk
@@ -127,7 +128,7 @@ def resume(
     time_limit: float | None = None,
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
-    dep_tol: float = 1e-10,
+    dep_tol: float = DEP_TOL,
     step_tol: float = 1e-12,
     scratch: tuple[np.ndarray, ...] | None = None,
 ) -> tuple[ActiveSetResult, np.ndarray] | None:
@@ -179,7 +180,7 @@ def resume(
         r_, lay.row_sample, lay.row_edge, lay.sample_polygon, geo.start, geo.count,
         geo.vertices, geo.centroid, d.Pzu_inv, d.pred.Pzs, qp.state.reshape(-1), bb, nf,
         from_x, qp.q, qp.h, B, d.Pzu_Hinv, d.Pzu_Hinv_Pzu, st.Pzu, d.H_block, st.row_sample,
-        st.normals, feas_tol, dual_tol, dep_tol, step_tol, limit, limit >= max_iter,
+        st.normals, feas_tol, dual_tol, threshold(dep_tol), step_tol, limit, limit >= max_iter,
         x, kept, r, W, state, lam, z,
     )  # fmt: skip
     if nk < 0:

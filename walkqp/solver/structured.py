@@ -19,14 +19,16 @@ precomputes (:mod:`walkqp.solver.compiled`, eq. 5, 7, 12):
 (two triangular products and the normals).  With at most a few tens of rows
 in W, a fresh k x k Cholesky factorisation per iteration costs less than the
 O(N^2) products, and the whole iteration is a few microseconds compiled.  The
-dependence test of a new row is the same quantity as the QR version's:
-the distance of its row to the span of W in the metric of P^-1, relative to
-its norm, ``sqrt(S_ii - s' S_W^-1 s) / sqrt(S_ii) <= dep_tol``.  Computed as a
-difference of squares it carries a rounding error of a few eps S_ii, so a
-squared relative distance under ``dep_tol^2 + 64 eps`` counts as dependent (a
-distance under about 1e-7): below that the difference is rounding, and a row
+dependence test of a new row is the same quantity as the QR version's, with
+the same rule (:mod:`walkqp.solver.dependence`): the distance of its row to the
+span of W in the metric of P^-1, relative to its norm, squared,
+``(S_ii - s' S_W^-1 s) / S_ii <= dep_tol^2 + 64 eps`` counts as dependent (a
+distance under about 1.2e-7): below that the difference is rounding, and a row
 at an exactly dependent position (two opposite edges of one sample) would
-otherwise pass and leave S_W singular.  The start's test grows the factor of
+otherwise pass and leave S_W singular.  The kernels receive the threshold
+``dep_thr = dep_tol^2 + 64 eps`` computed in Python
+(:func:`walkqp.solver.dependence.threshold`), never a constant frozen into
+numba's cache.  The start's test grows the factor of
 S_W one accepted row at a time (:func:`_append_row`): one triangular solve
 per guessed row instead of a factorisation.
 
@@ -62,36 +64,38 @@ from walkqp.solver.compiled import (
     _zmp,
     signatures,
 )
+from walkqp.solver.dependence import DEP_TOL, threshold
 from walkqp.solver.result import ActiveSetResult
 from walkqp.solver.sampled import SampledRows
 
 #: kernel return codes
 OPTIMAL, ITERATIONS, DEGENERATE, SINGULAR, INFEASIBLE_START, OUT_OF_RANGE = range(6)
 _CHUNK = 8  # iterations per kernel call when a time limit is checked
-#: the rounding floor of a squared relative distance computed as S_ii - s' S_W^-1 s
-_DEP_FLOOR = 64 * float(np.finfo(float).eps)
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _independent(B, R, Q, ks, nrm, W, kw, n_fixed, cand, dep_tol, S, wx, wy, idx):  # noqa: ANN001, ANN202
-    """Whether G row ``cand`` is independent of [A; G_W] (relative distance > dep_tol).
+def _independent(B, R, Q, ks, nrm, W, kw, n_fixed, cand, dep_thr, S, wx, wy, idx):  # noqa: ANN001, ANN202
+    """Whether G row ``cand`` is independent of [A; G_W] by the rule of
+    :mod:`walkqp.solver.dependence` (squared relative distance > ``dep_thr``, its threshold).
 
-    S_W is factorised anew, then :func:`_append_row` makes the test on its factor.
+    S_W is factorised anew (its rows were admitted by the rule: only a positivity
+    guard, ``thr = 0``), then :func:`_append_row` makes the test on its factor.
     """
     k = _assemble(B, R, Q, ks, nrm, W, kw, n_fixed, S, wx, wy, idx)
-    if not _cholesky(S, k):
+    if not _cholesky(S, k, 0.0):
         return False
-    return _append_row(B, R, Q, ks, nrm, k, n_fixed, cand, dep_tol, S, wx, wy, idx)
+    return _append_row(B, R, Q, ks, nrm, k, n_fixed, cand, dep_thr, S, wx, wy, idx)
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _append_row(B, R, Q, ks, nrm, k, n_fixed, cand, dep_tol, L, wx, wy, idx):  # noqa: ANN001, ANN202
+def _append_row(B, R, Q, ks, nrm, k, n_fixed, cand, dep_thr, L, wx, wy, idx):  # noqa: ANN001, ANN202
     """Append G row ``cand`` to the factor ``L[:k, :k]`` if it is independent (as :func:`_independent`).
 
     Row k of S is ``(w_k . w_c) Q[k_cand, k_c]`` (a G row c) or ``R[k_cand, j_c]`` (an
     A row), its diagonal d; with ``a = L^-1 s`` the row is independent iff
-    ``d - a'a > (dep_tol^2 + 64 eps) d`` (the rounding floor of the module
-    docstring), and then ``L[k] = [a', sqrt(d - a'a)]``.
+    ``d - a'a > dep_thr d`` with ``dep_thr = dep_tol^2 + 64 eps`` (the rule and
+    its rounding floor, :func:`walkqp.solver.dependence.threshold`), and then
+    ``L[k] = [a', sqrt(d - a'a)]``.
     """
     me = 2 * n_fixed
     ax = nrm[cand, 0]
@@ -111,7 +115,7 @@ def _append_row(B, R, Q, ks, nrm, k, n_fixed, cand, dep_tol, L, wx, wy, idx):  #
         a /= L[i, i]
         L[k, i] = a
         s2 -= a * a
-    if not s2 > (dep_tol * dep_tol + _DEP_FLOOR) * d:
+    if not s2 > dep_thr * d:  # walkqp.solver.dependence.independent
         return False
     L[k, k] = math.sqrt(s2)
     wx[k] = ax
@@ -126,7 +130,7 @@ def _eqp(q, h, b, B, R, Q, ks, nrm, W, kw, n_fixed, xn, Znx, Zny, S, wx, wy, idx
     N = B.shape[0]
     me = 2 * n_fixed
     k = _assemble(B, R, Q, ks, nrm, W, kw, n_fixed, S, wx, wy, idx)
-    if not _cholesky(S, k):
+    if not _cholesky(S, k, 0.0):  # W was admitted by the rule: a positivity (NaN) guard
         return False
     for c in range(me):
         j = idx[c]
@@ -175,7 +179,7 @@ def _iterate(  # noqa: PLR0913
     max_iter,
     feas_tol,
     dual_tol,
-    dep_tol,
+    dep_thr,
     step_tol,
 ):  # noqa: ANN001, ANN202
     """The method's loop from (x, W) (see the module docstring); returns its code.
@@ -259,7 +263,7 @@ def _iterate(  # noqa: PLR0913
                 if best < 0 or not amin < 1.0:
                     break
                 if kw >= cap or not _independent(
-                    B, R, Q, ks, nrm, W, kw, n_fixed, best, dep_tol, S2, wx2, wy2, idx2
+                    B, R, Q, ks, nrm, W, kw, n_fixed, best, dep_thr, S2, wx2, wy2, idx2
                 ):
                     rejected[best] = True
                     continue
@@ -337,7 +341,7 @@ def _iterate(  # noqa: PLR0913
     ),
     cache=True, nogil=True, fastmath=True,
 )  # fmt: skip
-def _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_tol, r, W):  # noqa: ANN001, ANN202
+def _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_thr, r, W):  # noqa: ANN001, ANN202
     """r = h - G x0, the feasibility of x0, and W0: the guessed rows active at x0, independent.
 
     Returns (code, kw): INFEASIBLE_START when x0 violates a row or an equality.
@@ -381,7 +385,7 @@ def _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_tol, r, W
     # time: a candidate's test is one triangular solve with it (what _independent
     # computes after factorising S_W anew, in the same order of operations)
     _assemble(B, R, Q, ks, nrm, W, 0, n_fixed, L, wx, wy, idx)
-    pd = _cholesky(L, me)
+    pd = _cholesky(L, me, dep_thr)  # the equality rows, by the same rule
     for g in range(guess.shape[0]):
         i = guess[g]
         if seen[i]:
@@ -392,7 +396,7 @@ def _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_tol, r, W
         if (
             kw < cap
             and pd
-            and _append_row(B, R, Q, ks, nrm, me + kw, n_fixed, i, dep_tol, L, wx, wy, idx)
+            and _append_row(B, R, Q, ks, nrm, me + kw, n_fixed, i, dep_thr, L, wx, wy, idx)
         ):
             W[kw] = i
             kw += 1
@@ -426,7 +430,7 @@ def _finish(q, h, b, B, R, Q, H1, ks, nrm, n_fixed, x, r, W, kw, optimal, lam, z
         wy = np.empty(kt)
         idx = np.empty(kt, np.int64)
         _assemble(B, R, Q, ks, nrm, W, kw, n_fixed, S, wx, wy, idx)
-        if _cholesky(S, k):
+        if _cholesky(S, k, 0.0):  # W as admitted: a positivity guard
             t = np.empty(k)
             for c in range(me):
                 j = idx[c] if c < n_fixed else N + idx[c]
@@ -487,7 +491,7 @@ def _solve_all(
     guess,
     feas_tol,
     dual_tol,
-    dep_tol,
+    dep_thr,
     step_tol,
     max_iter,
     final,
@@ -504,13 +508,13 @@ def _solve_all(
     ITERATIONS with ``final`` False (the caller goes on with :func:`_iterate`:
     ``max_iter`` was one chunk of a time-limited run).
     """
-    code, kw = _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_tol, r, W)
+    code, kw = _start(B, R, Q, M, ks, nrm, h, b, n_fixed, x, guess, feas_tol, dep_thr, r, W)
     if code != OPTIMAL:
         return code, 0.0
     state[0] = kw
     code = _iterate(
         q, h, b, B, R, Q, M, ks, nrm, n_fixed, x, r, W, state, lam, max_iter,
-        feas_tol, dual_tol, dep_tol, step_tol,
+        feas_tol, dual_tol, dep_thr, step_tol,
     )  # fmt: skip
     if code == DEGENERATE or (code == ITERATIONS and not final):
         return code, 0.0
@@ -534,7 +538,7 @@ def solve_structured(
     time_limit: float | None = None,
     feas_tol: float = 1e-9,
     dual_tol: float = 1e-10,
-    dep_tol: float = 1e-10,
+    dep_tol: float = DEP_TOL,
     step_tol: float = 1e-12,
     G: object = None,
     chol: object = None,
@@ -572,8 +576,8 @@ def solve_structured(
     # first chunk of iterations, the clock read between chunks in :func:`conclude`)
     limit = first_chunk(max_iter, time_limit)
     code, obj = _solve_all(
-        q, h, bb, B, R, Q, M, H1, ks, nrm, n_fixed, x, guess, feas_tol, dual_tol, dep_tol,
-        step_tol, limit, limit >= max_iter, r, W, state, lam, z,
+        q, h, bb, B, R, Q, M, H1, ks, nrm, n_fixed, x, guess, feas_tol, dual_tol,
+        threshold(dep_tol), step_tol, limit, limit >= max_iter, r, W, state, lam, z,
     )  # fmt: skip
     return conclude(
         code, obj, q, h, b, n_fixed, structure, data, x, W, r, lam, state, z,
@@ -689,7 +693,7 @@ def conclude(
         limit = min(max_iter, int(state[1]) + _CHUNK)
         code = _iterate(
             q, h, bb, B, R, Q, M, ks, nrm, n_fixed, x, r, W, state, lam, limit,
-            feas_tol, dual_tol, dep_tol, step_tol,
+            feas_tol, dual_tol, threshold(dep_tol), step_tol,
         )  # fmt: skip
     kw, it, added, removed = (int(v) for v in state[:4])
     if code == DEGENERATE:
