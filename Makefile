@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MPLBACKEND := Agg
 
-.PHONY: bench test lint quick closed-loop scale sweep realtime clean
+.PHONY: bench test test-kernels lint quick closed-loop scale sweep realtime clean
 
 $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -56,6 +56,13 @@ realtime: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# The numerics tests (solver, hot start, structured/compiled agreement, accuracy) once per
+# OpenBLAS kernel this CPU can run (OPENBLAS_CORETYPE; kernels that die with SIGILL are
+# skipped, and named): the solver's verdicts must not depend on the BLAS kernel (issue 22).
+# Only this target sets OPENBLAS_CORETYPE; `make test` runs under the kernel OpenBLAS picks.
+test-kernels: $(STAMP)
+	$(BIN)/python tests/kernels.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check walkqp tests
