@@ -23,6 +23,11 @@ table the machine can load:
 
 Usage: ``python tests/kernels.py [--only NAME,...] [--probe-only] [-- PYTEST ARGS]``
 (from the repository root; ``make test-kernels`` runs it with the venv's python).
+
+``python tests/kernels.py --compare-bench DIR_A DIR_B`` compares two benchmark output
+folders (the same ``walkqp-bench`` run under two kernels) on the non-timing columns of
+each scenario's ``windows.csv`` (:data:`BENCH_COLUMNS`) and prints, per column, which
+backends differ and on how many rows (exit 1 if any walkqp row differs).
 """
 
 from __future__ import annotations
@@ -91,6 +96,45 @@ print(json.dumps(sorted((i["filepath"].rsplit("/", 1)[-1], i.get("architecture")
 """
 
 
+#: the columns of windows.csv that must not depend on the BLAS kernel for walkqp
+BENCH_COLUMNS = ("status", "found", "success", "iterations", "active_set_changes", "n_active")
+BENCH_KEY = ["window", "backend", "variant", "settings"]
+
+
+def compare_bench(a: Path, b: Path) -> int:
+    """Print the rows of two runs' windows.csv that differ on :data:`BENCH_COLUMNS`;
+    return the number of differing walkqp rows."""
+    import pandas as pd
+
+    bad = 0
+    scenarios = sorted(p.parent.name for p in a.glob("*/windows.csv"))
+    if not scenarios:
+        raise SystemExit(f"--compare-bench: no */windows.csv under {a}")
+    for sc in scenarios:
+        fa, fb = a / sc / "windows.csv", b / sc / "windows.csv"
+        if not fb.exists():
+            raise SystemExit(f"--compare-bench: {fb} missing (it is in {a})")
+        ta, tb = pd.read_csv(fa), pd.read_csv(fb)
+        m = ta.merge(tb, on=BENCH_KEY, suffixes=("_a", "_b"), how="outer", indicator=True)
+        unpaired = int((m["_merge"] != "both").sum())
+        print(f"{sc}: {len(ta)} and {len(tb)} rows, {unpaired} without a partner")
+        m = m[m["_merge"] == "both"]
+        for c in BENCH_COLUMNS:
+            x, y = m[c + "_a"], m[c + "_b"]
+            diff = ~((x == y) | (x.isna() & y.isna()))
+            if not diff.any():
+                print(f"  {c}: identical")
+                continue
+            d = m[diff]
+            per = d.groupby(["backend", "variant"]).size().to_dict()
+            print(f"  {c}: {int(diff.sum())} rows differ: {per}")
+            if c == "iterations":
+                delta = (d[c + "_a"] - d[c + "_b"]).abs()
+                print(f"    |difference| from {delta.min():g} to {delta.max():g}")
+            bad += int((d["backend"] == "walkqp").sum())
+    return bad
+
+
 @dataclass(frozen=True)
 class Probe:
     """One kernel name's probe: ``loaded`` the (library, kernel) pairs, or None and why."""
@@ -147,8 +191,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--only", help="comma-separated kernel names to try (default: all)")
     ap.add_argument("--probe-only", action="store_true", help="probe and report, run no tests")
+    ap.add_argument(
+        "--compare-bench", nargs=2, metavar="DIR", type=Path, help=compare_bench.__doc__
+    )
     ap.add_argument("pytest_args", nargs="*", help="extra pytest arguments (after --)")
     args = ap.parse_args(argv)
+    if args.compare_bench:
+        bad = compare_bench(*args.compare_bench)
+        print(f"walkqp rows that differ: {bad}")
+        return 1 if bad else 0
     root = Path(__file__).resolve().parent.parent
     names = KERNELS
     if args.only:
