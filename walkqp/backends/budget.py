@@ -185,6 +185,7 @@ BUDGET_OPTIONS: dict[str, Callable[[Budget], dict[str, Any]]] = {
     "ecos": _native("max_iters"),
     "cvxopt": _native("maxiters"),
     "qpalm": _native("max_iter", time=True),
+    "hpipm": _native("iter_max"),  # d_ocp_qp_ipm_arg_set_iter_max; no time limit
     "quadprog": _native(),  # no limit at all: runs unbounded
 }
 

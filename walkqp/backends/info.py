@@ -138,6 +138,16 @@ _INFO = (
         "",
     ),
     BackendInfo(
+        "hpipm",
+        "casadi",
+        "BSD-2-Clause",
+        "interior point, Riccati recursion on the OCP stages (multiple shooting)",
+        "variant warm: the IPM starts from the previous window's shifted jerks and their "
+        "states (warm_start = 1); the problem's memory is kept per sampling sequence",
+        "iter_max",
+        "",
+    ),
+    BackendInfo(
         "clarabel",
         "clarabel",
         "Apache-2.0",

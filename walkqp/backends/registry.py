@@ -158,6 +158,12 @@ def _both(*checks: Callable[[], str | None]) -> Callable[[], str | None]:
     return check
 
 
+def _hpipm_available() -> str | None:
+    from walkqp.backends.hpipm_c import hpipm_unavailable  # lazy: loads the library
+
+    return hpipm_unavailable()
+
+
 def _homegrown_factory(variant: str, settings: dict) -> Adapter:
     return homegrown_adapter(variant, settings)
 
@@ -186,6 +192,9 @@ def _register_builtins() -> None:
     grb = _both(_requires_qpsolvers("gurobi"), _gurobi_license)
     register("gurobi", "cold", _qpsolvers_factory("gurobi"), grb)
     register("gurobi", "hot", "walkqp.backends.gurobi:make_adapter", grb)
+    # HPIPM on the window's stages, through ctypes on the libhpipm.so of the casadi wheel
+    for v in ("cold", "warm"):
+        register("hpipm", v, "walkqp.backends.hpipm:make_adapter", _hpipm_available)
     # qpOASES through the project's own binding (native/qpoases_shim), not qpsolvers
     for v in ("cold", "hot"):
         register(

@@ -90,6 +90,17 @@ def _accuracy_settings(backend: str, eps: float) -> dict[str, Any]:
         "kvxopt": {"feastol": eps, "abstol": eps, "reltol": eps},
         "qtqp": {"tol_feas": eps, "tol_gap_abs": eps, "tol_gap_rel": 0.0},
         "sip": {"eps_abs": eps, "eps_rel": 0.0},
+        # HPIPM: its IPM's residual tolerances in SPEED mode with 50 iterations (SPEED
+        # stops at 15; ROBUST's iterative refinement took 4x the time for the same
+        # optimum on nominal windows 0-29)
+        "hpipm": {
+            "mode": "speed",
+            "iter_max": 50,
+            "tol_stat": eps,
+            "tol_eq": eps,
+            "tol_ineq": eps,
+            "tol_comp": eps,
+        },
         # Active-set solvers without a tolerance that matters here:
         "quadprog": {},
         "pyqpmad": {},
@@ -134,6 +145,7 @@ def solver_settings(
     kvxopt     feastol, abstol, reltol = eps (as cvxopt)
     qtqp       tol_feas, tol_gap_abs = eps; tol_gap_rel = 0
     sip        eps_abs = eps; eps_rel = 0
+    hpipm      mode = speed; iter_max = 50; tol_stat, tol_eq, tol_ineq, tol_comp = eps
     quadprog   (none)
     pyqpmad    (none)
     =========  ===============================================================
