@@ -61,7 +61,7 @@ import numpy as np
 
 from walkqp.backends.base import BaseAdapter
 from walkqp.backends.contract import SolveOutcome
-from walkqp.backends.hpipm_c import ARG_FIELDS, STATUS, OcpQp
+from walkqp.backends.hpipm_c import ARG_FIELDS, MODES, STATUS, OcpQp
 from walkqp.backends.warmstart import shift_primal
 from walkqp.mpc.model import output_row, transition
 from walkqp.mpc.qp import WindowQP
@@ -133,6 +133,9 @@ class HpipmAdapter(BaseAdapter):
             raise ValueError(
                 f"unknown HPIPM setting(s) {', '.join(bad)}; valid: mode, {', '.join(sorted(ARG_FIELDS))}"
             )
+        mode = str(self.solver_kwargs.get("mode", "speed")).lower()
+        if mode not in MODES:
+            raise ValueError(f"unknown HPIPM mode {mode!r}; valid: {', '.join(MODES)}")
         self._options = dict(self.solver_kwargs)
         self.reset()
 
@@ -141,10 +144,9 @@ class HpipmAdapter(BaseAdapter):
 
     # -- structure ---------------------------------------------------------------------------
 
-    def _structure(self, qp: WindowQP) -> tuple[_Structure, bool]:
+    def _structure(self, qp: WindowQP, cap: int) -> tuple[_Structure, bool]:
         lay = qp.layout
         N, nf = lay.n_samples, lay.n_fixed
-        cap = int(lay.rows_per_sample.max()) if lay.rows_per_sample.size else 0
         key = (qp.sampling_id, N, nf)
         st = self._structures.get(key)
         if st is not None and st.cap >= cap:
@@ -177,8 +179,18 @@ class HpipmAdapter(BaseAdapter):
         lay, rows, d = qp.layout, qp.structure, qp.precomputed
         if rows is None or d is None or qp.geometry is None:
             raise ValueError(f"{qp.name}: hpipm needs a window made by WindowBuilder")
-        st, setup = self._structure(qp)
-        ocp, M, nf = st.ocp, st.M, st.n_fixed
+        nf = lay.n_fixed
+        # polygon rows: stage j = k_r + 1 - n_fixed, slot = rank among the rows of the stage
+        rs = np.asarray(rows.row_sample, dtype=np.intp)
+        stage = rs + 1 - nf
+        free = stage >= 1
+        counts = np.bincount(stage[free], minlength=lay.n_samples - nf + 1)
+        order = np.argsort(stage, kind="stable")
+        starts = np.concatenate(([0], np.cumsum(np.bincount(stage[order] - stage.min()))))
+        slot = np.empty(rs.size, dtype=np.intp)
+        slot[order] = np.arange(rs.size) - starts[stage[order] - stage.min()]
+        st, setup = self._structure(qp, int(counts.max()) if counts.size else 0)
+        ocp, M = st.ocp, st.M
         x0 = np.asarray(rows.state, dtype=float).T.reshape(6)  # [x axis; y axis]
         fixed = np.column_stack([qp.b[:nf], qp.b[nf : 2 * nf]]) if nf else np.zeros((0, 2))
         # the states x_1..x_{n_fixed} the fixed jerks give, then b_0
@@ -191,11 +203,6 @@ class HpipmAdapter(BaseAdapter):
         qb = ocp.blocks["q"]
         qb[1:, 0] = -d.beta * s_ref[nf:, 0]
         qb[1:, 3] = -d.beta * s_ref[nf:, 1]
-        # polygon rows: stage, slot
-        rs = np.asarray(rows.row_sample, dtype=np.intp)
-        slot = np.arange(rs.size) - np.asarray(lay.row_offsets)[rs]
-        stage = rs + 1 - nf
-        free = stage >= 1
         C = output_row(d.com_height, d.gravity)
         nrm = np.asarray(rows.normals, dtype=float)
         off = np.asarray(rows.offsets, dtype=float)
@@ -206,8 +213,6 @@ class HpipmAdapter(BaseAdapter):
         Cb[sf, lf, :3] = nrm[free, :1] * C
         Cb[sf, lf, 3:] = nrm[free, 1:] * C
         ub[sf, lf] = off[free]
-        counts = np.zeros(M + 1, dtype=int)
-        counts[1:] = np.asarray(lay.rows_per_sample)[nf:]
         for j in np.flatnonzero(counts != st.counts):
             ocp.set_masks(int(j), int(counts[j]))
         st.counts = counts

@@ -1,0 +1,184 @@
+"""HPIPM on the window's stages: agreement with the reference, statuses, warm start, budgets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from walkqp import backends as B
+from walkqp.backends import hpipm_c
+from walkqp.backends.budget import Budget, budget_ignored, honours
+from walkqp.mpc.scenario import builtin_scenarios
+
+AVAILABLE = ("hpipm", "cold") in B.available()
+needs_hpipm = pytest.mark.skipif(not AVAILABLE, reason="libhpipm.so (casadi wheel) not loadable")
+
+#: a chain of consecutive windows per scenario: starts the warm variant from a previous one
+FIRST, COUNT = 120, 8
+#: and single windows spread over each scenario's run (cold)
+SPREAD = (0, 45, 90, 135, 180, 225, 270, 299)
+
+
+def objective(qp, x) -> float:
+    return float(0.5 * x @ qp.P @ x + qp.q @ x)
+
+
+def assert_matches(w, out, tag) -> None:
+    """The project's high_accuracy target: ZMP violation <= 1e-6 m, relative objective <= 1e-6."""
+    qp = w.qp
+    assert out.found and out.status == "optimal", (tag, qp.index, out.status, out.reason)
+    fr = objective(qp, w.x)
+    assert abs(objective(qp, out.x) - fr) <= 1e-6 * max(1.0, abs(fr)), (tag, qp.index)
+    assert np.max(qp.G @ out.x - qp.h) <= 1e-6, (tag, qp.index)
+    np.testing.assert_allclose(out.x, w.x, rtol=0, atol=1e-6, err_msg=str((tag, qp.index)))
+    if qp.n_eq:
+        np.testing.assert_allclose(qp.A @ out.x, qp.b, rtol=0, atol=1e-12)
+        # y from stationarity of (12): P x + q + G'z + A'y = 0
+        r = qp.P @ out.x + qp.q + qp.G.T @ out.z + qp.A.T @ out.y
+        assert np.max(np.abs(r)) < 1e-6, (tag, qp.index)
+    assert out.z.shape == (qp.n_ineq,) and np.all(out.z >= -1e-9)
+    assert out.iterations and out.iterations > 0
+    assert 0 < out.solve_s <= out.wall_s and out.build_s > 0
+
+
+def chain(adapter, windows, repeats: int = 2):
+    adapter.reset()
+    prev = prev_qp = None
+    outs = []
+    for w in windows:
+        reps = [adapter.solve(w.qp, prev, prev_qp) for _ in range(repeats)]
+        adapter.commit(w.qp, reps[-1])
+        outs.append(reps)
+        prev, prev_qp = (reps[-1], w.qp) if reps[-1].found else (None, None)
+    return outs
+
+
+@needs_hpipm
+@pytest.mark.parametrize("scenario", builtin_scenarios())
+def test_agrees_with_the_reference_on_every_builtin_scenario(scenario, rollouts):
+    ro = rollouts(scenario)
+    cold = B.make_adapter("hpipm", "cold", "high_accuracy")
+    spread = [ro.windows[i] for i in SPREAD if i < len(ro.windows)]
+    for w in spread:
+        assert_matches(w, cold.solve(w.qp, None, None), "cold")
+    windows = ro.windows[FIRST : FIRST + COUNT]
+    warm = B.make_adapter("hpipm", "warm", "high_accuracy")
+    outs = chain(warm, windows, repeats=3)
+    for w, reps in zip(windows, outs, strict=True):
+        assert_matches(w, reps[-1], "warm")
+        # repeatable: every repeat starts from the same previous window
+        for r in reps[:-1]:
+            assert r.iterations == reps[-1].iterations
+            np.testing.assert_array_equal(r.x, reps[-1].x)
+    assert all(reps[-1].info["warm_start"] for reps in outs[1:])
+    assert not outs[0][-1].info["warm_start"]
+
+
+@needs_hpipm
+def test_variable_and_fast_sampling_shapes(rollouts):
+    """Variable sampling: time-varying A_k, B_k; fast: the fixed jerks come back as given."""
+    wv = rollouts("variable").windows[10]
+    assert np.ptp(wv.qp.layout.intervals) > 0
+    wf = rollouts("fast").windows[10]
+    nf = wf.qp.layout.n_fixed
+    assert nf > 0
+    ad = B.make_adapter("hpipm", "cold", "high_accuracy")
+    out = ad.solve(wf.qp, None, None)
+    N = wf.qp.layout.n_samples
+    np.testing.assert_array_equal(out.x[:nf], wf.qp.b[:nf])
+    np.testing.assert_array_equal(out.x[N : N + nf], wf.qp.b[nf : 2 * nf])
+    assert out.y.shape == (wf.qp.n_eq,)
+    assert_matches(wv, ad.solve(wv.qp, None, None), "variable")
+
+
+@needs_hpipm
+def test_warm_start_is_used(rollouts):
+    """The warm start changes HPIPM's iterations on some window (its start is not ignored)."""
+    windows = rollouts("nominal").windows[FIRST : FIRST + COUNT]
+    cold = chain(B.make_adapter("hpipm", "cold", "high_accuracy"), windows, repeats=1)
+    warm = chain(B.make_adapter("hpipm", "warm", "high_accuracy"), windows, repeats=1)
+    assert [c[0].iterations for c in cold] != [w[0].iterations for w in warm]
+
+
+@needs_hpipm
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_iteration_budget_is_honoured(k, rollouts):
+    assert honours("hpipm") == {"iterations"}
+    windows = rollouts("perturbed").windows[130:136]
+    for variant in ("cold", "warm"):
+        ad = B.make_adapter(
+            "hpipm", variant, "high_accuracy", extra_settings={"budget": Budget("iterations", k)}
+        )
+        for reps in chain(ad, windows, repeats=1):
+            out = reps[0]
+            assert out.iterations is not None and out.iterations <= k
+            assert not budget_ignored(Budget("iterations", k), out.iterations, out.solve_s)
+            # a stopped IPM is an iteration limit with its last iterate, not an optimum
+            assert out.status == "iteration_limit" and not out.found
+            assert out.x is not None and out.x.shape == (windows[0].qp.n_vars,)
+
+
+@needs_hpipm
+def test_status_mapping():
+    from walkqp.backends.hpipm import _STATUS
+
+    assert {hpipm_c.STATUS[i] for i in range(5)} == set(_STATUS)
+    assert _STATUS["success"] == "optimal" and _STATUS["max_iter"] == "iteration_limit"
+    assert _STATUS["incons_eq"] == "infeasible" and _STATUS["nan_sol"] == "non_finite"
+
+
+@needs_hpipm
+def test_a_violated_row_on_a_fixed_state_is_infeasible(rollouts):
+    """Rows on x_1..x_{n_fixed} are constant (their jerks are fixed): checked, not passed.
+
+    The window builder leaves no row there; one moved to sample 0 with its edge
+    1 m inside the ZMP of x_1 makes the window infeasible, and back where it
+    was it changes nothing.
+    """
+    import dataclasses
+
+    w = rollouts("fast").windows[10]
+    st = w.qp.structure
+    assert w.qp.layout.n_fixed > 0 and np.min(st.row_sample) >= w.qp.layout.n_fixed
+    ad = B.make_adapter("hpipm", "cold", "high_accuracy")
+    rs = np.array(st.row_sample)
+    rs[0] = 0
+    for shift, status in ((-1.0, "infeasible"), (1.0, "optimal")):
+        offsets = np.array(st.offsets, dtype=float)
+        z1 = ad.solve(w.qp, None, None)  # x_1 is fixed: any solve gives its ZMP
+        N, pred = w.qp.layout.n_samples, w.qp.precomputed.pred
+        zx = pred.Pzs[0] @ st.state[:, 0] + pred.Pzu[0] @ z1.x[:N]
+        zy = pred.Pzs[0] @ st.state[:, 1] + pred.Pzu[0] @ z1.x[N:]
+        offsets[0] = st.normals[0, 0] * zx + st.normals[0, 1] * zy + shift
+        qp = dataclasses.replace(
+            w.qp, structure=dataclasses.replace(st, offsets=offsets, row_sample=rs)
+        )
+        out = ad.solve(qp, None, None)
+        assert out.status == status, (shift, out.status, out.reason)
+        if status == "infeasible":
+            assert not out.found and out.info["fixed_row_violation"] > 0.5
+
+
+@needs_hpipm
+def test_bad_settings_and_formulations_are_refused():
+    with pytest.raises(ValueError, match="unknown HPIPM setting"):
+        B.make_adapter("hpipm", "cold", extra_settings={"tol_everything": 1e-9})
+    with pytest.raises(ValueError, match="formulations sparse"):
+        B.make_adapter("hpipm", "cold", extra_settings={"formulation": "condensed"})
+    with pytest.raises(ValueError, match="unknown HPIPM mode"):
+        B.make_adapter("hpipm", "cold", extra_settings={"mode": "fastest"})
+    with pytest.raises(ValueError, match="valid variants: cold, warm"):
+        B.make_adapter("hpipm", "hot")
+
+
+def test_missing_or_broken_library_is_a_skipped_backend(monkeypatch, tmp_path):
+    monkeypatch.setenv(hpipm_c.LIBDIR_ENV, str(tmp_path))
+    assert "no libhpipm.so" in hpipm_c.hpipm_unavailable()
+    notes = dict(B.skipped())
+    assert "no libhpipm.so" in notes["hpipm (cold)"]
+    assert ("hpipm", "cold") not in B.available()
+    with pytest.raises(B.BackendUnavailableError, match="no libhpipm.so"):
+        B.make_adapter("hpipm", "cold")
+    (tmp_path / "libhpipm.so").write_bytes(b"not an ELF file")
+    (tmp_path / "libblasfeo.so").write_bytes(b"not an ELF file")
+    assert "does not load" in hpipm_c.hpipm_unavailable()
