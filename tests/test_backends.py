@@ -149,8 +149,13 @@ def run_sequence(adapter, windows, repeats: int = 1):
     return outs
 
 
+#: backends that read the window's OCP description (walkqp.mpc.ocp), which the synthetic
+#: windows of make_sequence do not have (their own tests use real windows: test_hpipm.py)
+OCP_BACKENDS = {"hpipm"}
+
+
 def _pairs() -> list[tuple[str, str]]:
-    return [(b, v) for b, v in B.available() if b != "walkqp"]
+    return [(b, v) for b, v in B.available() if b != "walkqp" and b not in OCP_BACKENDS]
 
 
 PAIRS = _pairs()
