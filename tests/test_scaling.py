@@ -8,13 +8,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from walkqp.bench.plan import RunConfig
+from walkqp.bench.plan import Combination, RunConfig
 from walkqp.bench.solversets import parse_solver_set
 from walkqp.mpc.scenario import load_scenario
 from walkqp.studies.scaling import (
+    CROSSOVER_COLUMNS,
     FIT_COLUMNS,
     SCALE_COLUMNS,
+    crossover,
     fit_slopes,
+    formulation_of,
     horizon_scenario,
     main_scale,
     scale,
@@ -171,12 +174,110 @@ def test_main_scale_writes_everything(tmp_path, capsys):
         "scale_windows.csv",
         "environment.json",
         "scale_time.png",
+        "scale_step.png",
         "scale_active.png",
+        "scale_crossover.csv",
     ):
         assert (folder / name).exists(), name
     fits = pd.read_csv(folder / "scale_fits.csv")
     assert set(fits["backend"]) == {"walkqp", "quadprog"} and (fits["n_points"] == 2).all()
+    assert set(fits["quantity"]) == {"solve", "step"} and set(fits["formulation"]) == {"condensed"}
+    cross = pd.read_csv(folder / "scale_crossover.csv")
+    assert list(cross.columns) == CROSSOVER_COLUMNS
+    assert cross["verdict"].iloc[0].startswith("no sparse-form entry")
     assert "slope" in capsys.readouterr().out
     assert main_scale((50,), "no-such-set", None, 1, tmp_path / "bad", 2) == 2
     assert main_scale((50,), str(sset), ["fastest"], 1, tmp_path / "bad", 2) == 2
     assert not (tmp_path / "bad").exists()
+
+
+def test_formulation_of_a_combination():
+    assert formulation_of(Combination("quadprog", "hot", "default")) == "condensed"
+    assert formulation_of(Combination("hpipm", "cold", "default")) == "sparse"
+    osqp = Combination("osqp", "hot", "default", {"formulation": "partial:5"})
+    assert formulation_of(osqp) == "partial:5"
+
+
+def _table(guess_step, sparse_step, Ns=(25, 50, 150, 200, 300)):
+    rows = []
+    for n in Ns:
+        for b, v, form, f in (
+            ("walkqp", "guess", "condensed", guess_step),
+            ("hpipm", "cold", "sparse", sparse_step),
+            ("osqp", "hot", "sparse", lambda n: 10 * sparse_step(n)),
+        ):
+            rows.append(
+                {
+                    "N": n,
+                    "backend": b,
+                    "variant": v,
+                    "settings": "default",
+                    "formulation": form,
+                    "success_rate": 1.0,
+                    "time_median_s": 0.5 * f(n),
+                    "step_median_s": f(n),
+                    "reference_status": "complete",
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def test_crossover_measured_and_fitted():
+    # guess ~ N^2, sparse ~ N: equal at N = 100, the sparse step lower beyond it
+    df = _table(lambda n: 1e-8 * n**2, lambda n: 1e-6 * n)
+    fits = fit_slopes(df)
+    step = fits[fits["quantity"] == "step"].set_index(["backend", "formulation"])
+    assert step.loc[("walkqp", "condensed"), "slope"] == pytest.approx(2.0)
+    assert step.loc[("hpipm", "sparse"), "slope"] == pytest.approx(1.0)
+    c = crossover(df, fits).iloc[0]
+    assert c["best_sparse"] == "hpipm/cold (sparse)" and c["N_max"] == 300
+    assert c["measured_crossover_N"] == 150  # the first horizon past N = 100
+    assert c["fitted_crossover_N"] == pytest.approx(100.0)
+    assert "from N = 150" in c["verdict"]
+
+
+def test_crossover_none_up_to_the_largest_horizon():
+    # both linear, sparse 100x dearer: no crossover, none fitted
+    df = _table(lambda n: 1e-7 * n, lambda n: 1e-5 * n)
+    c = crossover(df, fit_slopes(df)).iloc[0]
+    assert math.isnan(c["measured_crossover_N"]) and math.isnan(c["fitted_crossover_N"])
+    assert c["verdict"].startswith("no crossover up to N = 300")
+    assert "does not grow more slowly" in c["verdict"]
+    # sparse slower but growing more slowly: the fitted laws cross beyond N_max
+    df = _table(lambda n: 1e-8 * n**2, lambda n: 1e-4 * n)
+    c = crossover(df, fit_slopes(df)).iloc[0]
+    assert math.isnan(c["measured_crossover_N"])
+    assert c["fitted_crossover_N"] == pytest.approx(1e4)
+    assert "would cross at N = 10000" in c["verdict"]
+    # an entry with failed windows at the long horizons is not the best there: the one
+    # valid up to N = 300 is (OSQP, 10x HPIPM's step here: it crosses at N = 1000 only)
+    df = _table(lambda n: 1e-8 * n**2, lambda n: 1e-6 * n)
+    df.loc[(df["backend"] == "hpipm") & (df["N"] >= 200), "success_rate"] = 0.5
+    c = crossover(df, fit_slopes(df)).iloc[0]
+    assert c["best_sparse"] == "osqp/hot (sparse)" and c["N_max"] == 300
+    assert math.isnan(c["measured_crossover_N"])
+    assert c["fitted_crossover_N"] == pytest.approx(1000.0)
+
+
+@pytest.mark.skipif(
+    ("hpipm", "cold") not in __import__("walkqp.backends", fromlist=["x"]).available(),
+    reason="libhpipm.so not loadable",
+)
+def test_scale_runs_hpipm_in_its_sparse_form(tmp_path):
+    sset = parse_solver_set(
+        {
+            "settings": ["default"],
+            "solver": [
+                {"backend": "walkqp", "variants": ["guess"]},
+                {"backend": "hpipm", "variants": ["cold"]},
+            ],
+        },
+        "test-scale-hpipm",
+    )
+    cfg = RunConfig(settings=("default",), repeat=1, progress=False)
+    df = scale(load_scenario("nominal"), (50, 75), sset, cfg, tmp_path, windows=3)
+    hp = df[df["backend"] == "hpipm"]
+    assert (hp["formulation"] == "sparse").all() and (hp["success_rate"] == 1.0).all()
+    assert (hp["step_median_s"] >= hp["time_median_s"]).all()
+    c = crossover(df, fit_slopes(df)).iloc[0]
+    assert c["best_sparse"] == "hpipm/cold (sparse)" and c["N_max"] == 75

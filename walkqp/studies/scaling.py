@@ -19,12 +19,25 @@ many there were and why the rollout ended, and nothing crashes.
 Outputs (atomic, rewritten after every N so an interrupted study keeps the
 finished horizons):
 
-- ``scale.csv``: one row per (N, backend, variant, settings), columns
-  :data:`SCALE_COLUMNS`;
+- ``scale.csv``: one row per (N, backend, variant, settings, formulation),
+  columns :data:`SCALE_COLUMNS`: the median solve time and the median step
+  (``window_build_s`` + solve: the controller's whole update);
 - ``scale_windows.csv``: the runner's per-window rows with the N they belong to;
 - ``scale_fits.csv`` (:func:`fit_slopes`): the power law
-  ``time_median ~ exp(intercept) N^slope`` per combination;
-- ``scale_time.png`` and ``scale_active.png``.
+  ``t ~ exp(intercept) N^slope`` per combination, of the solve and of the step
+  (column ``quantity``);
+- ``scale_crossover.csv`` (:func:`crossover`): per settings profile, the
+  horizon from which the best sparse-form step (a combination whose
+  formulation is not ``condensed``, e.g. HPIPM's ``sparse``) beats walkqp's
+  guess step, measured (the first N where it is lower) and fitted (where the
+  two power laws cross), or that none occurs up to the largest N studied;
+- ``scale_time.png`` (solve), ``scale_step.png`` (step, with the crossover)
+  and ``scale_active.png``.
+
+The formulation of a combination is the one it names (``formulation`` in
+its extra settings, or the combination's own field where the runner has
+one), else the backend's natural form (HPIPM: ``sparse``), else
+``condensed``.
 """
 
 from __future__ import annotations
@@ -62,17 +75,33 @@ __all__ = [
     "scale_point",
     "scale",
     "fit_slopes",
+    "crossover",
+    "formulation_of",
     "fig_scale_time",
+    "fig_scale_step",
     "fig_scale_active",
     "main_scale",
 ]
 
 DEFAULT_NS: tuple[int, ...] = (16, 25, 50, 75, 100, 150, 200, 300)
 SCALE_COLUMNS = [
-    "N", "n_vars", "n_ineq_mean", "backend", "variant", "settings", "n_windows", "success_rate",
-    "time_median_s", "n_active_mean", "active_set_changes_mean", "reference_status",
+    "N", "n_vars", "n_ineq_mean", "backend", "variant", "settings", "formulation", "n_windows",
+    "success_rate", "time_median_s", "step_median_s", "n_active_mean", "active_set_changes_mean",
+    "reference_status",
 ]  # fmt: skip
-FIT_COLUMNS = ["backend", "variant", "settings", "slope", "intercept", "n_points", "r2"]
+FIT_COLUMNS = [
+    "backend", "variant", "settings", "formulation", "quantity", "slope", "intercept", "n_points",
+    "r2",
+]  # fmt: skip
+#: quantity of a fit -> its column in :data:`SCALE_COLUMNS`
+QUANTITIES = {"solve": "time_median_s", "step": "step_median_s"}
+CROSSOVER_COLUMNS = [
+    "settings", "guess", "best_sparse", "N_max", "guess_step_at_N_max_s",
+    "sparse_step_at_N_max_s", "measured_crossover_N", "fitted_crossover_N", "verdict",
+]  # fmt: skip
+#: the backends whose natural form is not the condensed one
+NATURAL_FORMULATION = {"hpipm": "sparse"}
+CONDENSED = "condensed"
 WINDOW_COLUMNS = ["N", *COLUMNS]
 #: Shortest preview (s) the paper says the scheme needs to be stable on HRP-2.
 MIN_STABLE_PREVIEW_S = 0.7
@@ -96,6 +125,12 @@ def horizon_scenario(base: Scenario, N: int, windows: int) -> Scenario:
         mpc=dataclasses.replace(base.mpc, preview=N * T),
         run=dataclasses.replace(base.run, windows=int(windows)),
     )
+
+
+def formulation_of(combo: Combination) -> str:
+    """The formulation ``combo`` runs on (see the module docstring)."""
+    own = getattr(combo, "formulation", None) or combo.extra.get("formulation")
+    return str(own or NATURAL_FORMULATION.get(combo.backend, CONDENSED))
 
 
 def _mean(s: pd.Series) -> float:
@@ -152,16 +187,19 @@ def scale_point(
     summary = summarize(df, cfg.time_limit) if len(df) else pd.DataFrame(columns=SUMMARY_COLUMNS)
     out = []
     for combo in combos:
-        g = df[
-            (df["backend"] == combo.backend)
-            & (df["variant"] == combo.variant)
-            & (df["settings"] == combo.settings)
-        ]
-        s = summary[
-            (summary["backend"] == combo.backend)
-            & (summary["variant"] == combo.variant)
-            & (summary["settings"] == combo.settings)
-        ]
+        form = formulation_of(combo)
+
+        def mine(t: pd.DataFrame, combo: Combination = combo, form: str = form) -> pd.Series:
+            sel = (
+                (t["backend"] == combo.backend)
+                & (t["variant"] == combo.variant)
+                & (t["settings"] == combo.settings)
+            )
+            # rows carry the formulation once the runner writes it (one per key until then)
+            return sel & (t["formulation"] == form) if "formulation" in t else sel
+
+        g = df[mine(df)]
+        s = summary[mine(summary)]
         ok = g[g["success"].astype(bool)] if len(g) else g
         out.append(
             {
@@ -171,9 +209,11 @@ def scale_point(
                 "backend": combo.backend,
                 "variant": combo.variant,
                 "settings": combo.settings,
+                "formulation": form,
                 "n_windows": len(g),
                 "success_rate": float(s["success_rate"].iloc[0]) if len(s) else math.nan,
                 "time_median_s": float(s["time_median_s"].iloc[0]) if len(s) else math.nan,
+                "step_median_s": float(s["step_median_s"].iloc[0]) if len(s) else math.nan,
                 "n_active_mean": _mean(ok["n_active"]) if len(ok) else math.nan,
                 "active_set_changes_mean": _mean(ok["active_set_changes"]) if len(ok) else math.nan,
                 "reference_status": status,
@@ -241,9 +281,18 @@ def scale(
 
 
 def fit_slopes(
-    df: pd.DataFrame, min_success_rate: float = 1.0, complete_only: bool = True
+    df: pd.DataFrame,
+    min_success_rate: float = 1.0,
+    complete_only: bool = True,
+    quantities: Sequence[str] = tuple(QUANTITIES),
 ) -> pd.DataFrame:
-    """Least-squares power law ``log t = intercept + slope log N`` per combination.
+    """Least-squares power law ``log t = intercept + slope log N`` per combination and quantity.
+
+    The quantities (:data:`QUANTITIES`) are the median solve time
+    (``solve``: ``time_median_s``) and the median step (``step``:
+    ``step_median_s``, window build + solve); a quantity whose column is
+    missing is not fitted.  A combination is (backend, variant, settings,
+    formulation); a table without ``formulation`` is all ``condensed``.
 
     A point enters the fit of its (backend, variant, settings) when it is
     successful: ``success_rate >= min_success_rate`` (every replayed window
@@ -259,9 +308,11 @@ def fit_slopes(
     ----------
     df : DataFrame
         The :func:`scale` table (needs N, backend, variant, settings,
-        success_rate, time_median_s; reference_status optional).
+        success_rate and the quantities' columns; formulation and
+        reference_status optional).
     min_success_rate : float
     complete_only : bool
+    quantities : the names of :data:`QUANTITIES` to fit.
 
     Returns
     -------
@@ -272,32 +323,136 @@ def fit_slopes(
     rows = []
     if df.empty:
         return pd.DataFrame(columns=FIT_COLUMNS)
-    for (b, v, s), g in df.groupby(["backend", "variant", "settings"], sort=False):
-        t = pd.to_numeric(g["time_median_s"], errors="coerce").to_numpy(float)
-        N = pd.to_numeric(g["N"], errors="coerce").to_numpy(float)
-        sr = pd.to_numeric(g["success_rate"], errors="coerce").to_numpy(float)
-        ok = np.isfinite(t) & (t > 0) & np.isfinite(N) & (N > 0) & (sr >= min_success_rate)
-        if complete_only:
-            ok &= _complete(g)
-        x, y = np.log(N[ok]), np.log(t[ok])
-        slope = intercept = r2 = math.nan
-        if len(np.unique(x)) >= 2:
-            slope, intercept = (float(c) for c in np.polyfit(x, y, 1))
-            resid = y - (intercept + slope * x)
-            ss_tot = float(np.sum((y - y.mean()) ** 2))
-            r2 = 1.0 - float(np.sum(resid**2)) / ss_tot if ss_tot > 0 else 1.0
-        rows.append(
-            {
-                "backend": b,
-                "variant": v,
-                "settings": s,
-                "slope": slope,
-                "intercept": intercept,
-                "n_points": int(ok.sum()),
-                "r2": r2,
-            }
-        )
+    if "formulation" not in df:
+        df = df.assign(formulation=CONDENSED)
+    keys = ["backend", "variant", "settings", "formulation"]
+    for (b, v, s, form), g in df.groupby(keys, sort=False):
+        for quantity in quantities:
+            if QUANTITIES[quantity] in g:
+                rows.append(_fit(g, QUANTITIES[quantity], min_success_rate, complete_only))
+                rows[-1].update(backend=b, variant=v, settings=s, formulation=form)
+                rows[-1]["quantity"] = quantity
     return pd.DataFrame(rows, columns=FIT_COLUMNS)
+
+
+def _fit(g: pd.DataFrame, column: str, min_success_rate: float, complete_only: bool) -> dict:
+    """slope, intercept, n_points, r2 of one combination's ``column`` against N."""
+    t = pd.to_numeric(g[column], errors="coerce").to_numpy(float)
+    N = pd.to_numeric(g["N"], errors="coerce").to_numpy(float)
+    sr = pd.to_numeric(g["success_rate"], errors="coerce").to_numpy(float)
+    ok = np.isfinite(t) & (t > 0) & np.isfinite(N) & (N > 0) & (sr >= min_success_rate)
+    if complete_only:
+        ok &= _complete(g)
+    x, y = np.log(N[ok]), np.log(t[ok])
+    slope = intercept = r2 = math.nan
+    if len(np.unique(x)) >= 2:
+        slope, intercept = (float(c) for c in np.polyfit(x, y, 1))
+        resid = y - (intercept + slope * x)
+        ss_tot = float(np.sum((y - y.mean()) ** 2))
+        r2 = 1.0 - float(np.sum(resid**2)) / ss_tot if ss_tot > 0 else 1.0
+    return {"slope": slope, "intercept": intercept, "n_points": int(ok.sum()), "r2": r2}
+
+
+def _valid(g: pd.DataFrame, column: str) -> pd.Series:
+    """``column`` indexed by N on the points that enter a fit (successful, complete, > 0)."""
+    t = pd.to_numeric(g[column], errors="coerce")
+    sr = pd.to_numeric(g["success_rate"], errors="coerce")
+    ok = t.notna() & (t > 0) & (sr >= 1.0) & _complete(g)
+    return pd.Series(t[ok].to_numpy(float), index=g["N"][ok].to_numpy(int)).sort_index()
+
+
+def crossover(
+    df: pd.DataFrame, fits: pd.DataFrame, guess: tuple[str, str] = ("walkqp", "guess")
+) -> pd.DataFrame:
+    """Per settings profile: from which N the best sparse-form step beats walkqp's guess step.
+
+    The sparse-form entries are the combinations whose formulation is not
+    ``condensed``.  The best one is the entry with the lowest median step at
+    ``N_max``, the largest N where it and the guess both have a valid point
+    (every window solved, the reference walk complete).  The measured
+    crossover is the smallest N with both points valid where the sparse step
+    is below the guess step; the fitted one is where their step power laws
+    (:func:`fit_slopes`, quantity ``step``) cross,
+    ``N* = exp((c_g - c_s) / (s_s - s_g))``, when the sparse step grows more
+    slowly (``s_s < s_g``), else none.  ``verdict`` says it in words: a
+    crossover at N, or none up to ``N_max`` (with the fitted N* beyond it as
+    an extrapolation, if any).
+
+    Returns
+    -------
+    DataFrame
+        Columns :data:`CROSSOVER_COLUMNS`, one row per settings profile.
+    """
+    rows = []
+    if df.empty:
+        return pd.DataFrame(columns=CROSSOVER_COLUMNS)
+    if "formulation" not in df:
+        df = df.assign(formulation=CONDENSED)
+    if "formulation" not in fits:
+        fits = fits.assign(formulation=CONDENSED)
+    for prof, sub in df.groupby("settings", sort=False):
+        gsel = (sub["backend"] == guess[0]) & (sub["variant"] == guess[1])
+        g = _valid(sub[gsel & (sub["formulation"] == CONDENSED)], "step_median_s")
+        name = f"{guess[0]}/{guess[1]}"
+        row: dict = {c: math.nan for c in CROSSOVER_COLUMNS}
+        row.update(settings=prof, guess=name, best_sparse="", verdict="")
+        best = None
+        for (b, v, form), e in sub[sub["formulation"] != CONDENSED].groupby(
+            ["backend", "variant", "formulation"], sort=False
+        ):
+            sp = _valid(e, "step_median_s")
+            common = sp.index.intersection(g.index)
+            if not len(common):
+                continue
+            n_max = int(common.max())
+            if best is None or (n_max, -sp[n_max]) > (best[1], -best[2][best[1]]):
+                best = ((b, v, form), n_max, sp)
+        if g.empty:
+            row["verdict"] = f"no valid {name} point"
+        elif best is None:
+            row["verdict"] = "no sparse-form entry with a valid point at a horizon of the guess"
+        else:
+            (b, v, form), n_max, sp = best
+            row.update(best_sparse=_entry_label(b, v, form), N_max=n_max)
+            row["guess_step_at_N_max_s"] = float(g[n_max])
+            row["sparse_step_at_N_max_s"] = float(sp[n_max])
+            common = sp.index.intersection(g.index)
+            below = [int(n) for n in common if sp[n] < g[n]]
+            if below:
+                row["measured_crossover_N"] = min(below)
+            fg = _fit_row(fits, guess[0], guess[1], prof, CONDENSED)
+            fs = _fit_row(fits, b, v, prof, form)
+            if fg is not None and fs is not None and fs["slope"] < fg["slope"]:
+                row["fitted_crossover_N"] = math.exp(
+                    (fg["intercept"] - fs["intercept"]) / (fs["slope"] - fg["slope"])
+                )
+            fitted = row["fitted_crossover_N"]
+            if below:
+                row["verdict"] = (
+                    f"{row['best_sparse']} steps faster than {name} from N = {min(below)}"
+                )
+            else:
+                row["verdict"] = f"no crossover up to N = {n_max}: {name} steps faster"
+                if math.isfinite(fitted):
+                    row["verdict"] += f" (the fitted power laws would cross at N = {fitted:.0f})"
+                else:
+                    row["verdict"] += " (the fitted sparse step does not grow more slowly)"
+        rows.append(row)
+    return pd.DataFrame(rows, columns=CROSSOVER_COLUMNS)
+
+
+def _fit_row(fits: pd.DataFrame, b: str, v: str, prof: str, form: str) -> pd.Series | None:
+    sel = (
+        (fits["backend"] == b)
+        & (fits["variant"] == v)
+        & (fits["settings"] == prof)
+        & (fits["formulation"] == form)
+        & (fits.get("quantity", "solve") == "step")
+    )
+    f = fits[sel]
+    if not len(f) or not math.isfinite(float(f["slope"].iloc[0])):
+        return None
+    return f.iloc[0]
 
 
 # ------------------------------------------------------------------ figures
@@ -333,46 +488,63 @@ def _label(b: str, v: str, s: str, several_settings: bool) -> str:
     return f"{b}/{v}" + (f" [{s}]" if several_settings else "")
 
 
-def fig_scale_time(df: pd.DataFrame, fits: pd.DataFrame, path: str | Path) -> Path:
-    """Log-log median QP time against N per backend/variant, fitted power laws, slopes in the legend.
+def _entry_label(b: str, v: str, form: str) -> str:
+    return f"{b}/{v}" + ("" if form == CONDENSED else f" ({form})")
 
-    One panel per settings profile; points that did not enter the fit
-    (failed windows) are drawn hollow.
+
+def fig_scale_time(
+    df: pd.DataFrame,
+    fits: pd.DataFrame,
+    path: str | Path,
+    quantity: str = "solve",
+    cross: pd.DataFrame | None = None,
+) -> Path:
+    """Log-log median time against N per backend/variant/formulation, fitted power laws.
+
+    ``quantity`` is ``solve`` (the QP solve) or ``step`` (window build +
+    solve); one panel per settings profile; points that did not enter the fit
+    (failed windows) are drawn hollow; the slopes are in the legend, and a
+    :func:`crossover` table draws its measured crossover as a vertical line.
     """
+    column = QUANTITIES[quantity]
+    if "formulation" not in df:
+        df = df.assign(formulation=CONDENSED)
+    if "formulation" not in fits:
+        fits = fits.assign(formulation=CONDENSED)
+    if "quantity" not in fits:
+        fits = fits.assign(quantity="solve")
     profiles = list(dict.fromkeys(df["settings"])) if len(df) else ["(no data)"]
     fig = _figure(6.0 * len(profiles) + 2.5, 4.8)
     axes = np.atleast_1d(fig.subplots(1, len(profiles), sharey=True, squeeze=False)[0])
     for ax, prof in zip(axes, profiles, strict=True):
         sub = df[df["settings"] == prof] if len(df) else df
-        for (b, v), g in sub.groupby(["backend", "variant"], sort=False):
+        for (b, v, form), g in sub.groupby(["backend", "variant", "formulation"], sort=False):
             g = g.sort_values("N")
-            t = pd.to_numeric(g["time_median_s"], errors="coerce").to_numpy(float)
+            if column not in g:
+                continue
+            t = pd.to_numeric(g[column], errors="coerce").to_numpy(float)
             N = g["N"].to_numpy(float)
             good = np.isfinite(t) & (t > 0)
+            if not good.any():
+                continue
             full = good & (pd.to_numeric(g["success_rate"], errors="coerce").to_numpy(float) >= 1.0)
             full &= _complete(g)
-            f = fits[(fits["backend"] == b) & (fits["variant"] == v) & (fits["settings"] == prof)]
+            f = fits[
+                (fits["backend"] == b)
+                & (fits["variant"] == v)
+                & (fits["settings"] == prof)
+                & (fits["formulation"] == form)
+                & (fits["quantity"] == quantity)
+            ]
             slope = float(f["slope"].iloc[0]) if len(f) else math.nan
             colour = backend_color(b)
-            label = f"{b}/{v}: slope {slope:.2f}" if math.isfinite(slope) else f"{b}/{v}: no fit"
-            ax.plot(
-                N[good],
-                t[good] * 1e3,
-                ls="none",
-                marker=variant_marker(v),
-                color=colour,
-                mfc="none",
-                ms=5,
-            )
-            ax.plot(
-                N[full],
-                t[full] * 1e3,
-                ls="none",
-                marker=variant_marker(v),
-                color=colour,
-                ms=5,
-                label=label,
-            )
+            name = _entry_label(b, v, form)
+            label = f"{name}: slope {slope:.2f}" if math.isfinite(slope) else f"{name}: no fit"
+            marker = variant_marker(v) if form == CONDENSED else "D"
+            ax.plot(N[good], t[good] * 1e3, ls="none", marker=marker, color=colour, mfc="none",
+                    ms=5)  # fmt: skip
+            ax.plot(N[full], t[full] * 1e3, ls="none", marker=marker, color=colour, ms=5,
+                    label=label)  # fmt: skip
             if math.isfinite(slope):
                 xs = np.geomspace(N[good].min(), N[good].max(), 50)
                 ax.plot(
@@ -382,15 +554,28 @@ def fig_scale_time(df: pd.DataFrame, fits: pd.DataFrame, path: str | Path) -> Pa
                     color=colour,
                     lw=1.0,
                 )
+        if cross is not None and len(cross):
+            c = cross[cross["settings"] == prof]
+            if len(c) and math.isfinite(float(c["measured_crossover_N"].iloc[0])):
+                n_c = float(c["measured_crossover_N"].iloc[0])
+                ax.axvline(n_c, color="0.3", lw=0.8, ls=":", label=f"crossover N = {n_c:g}")
         _n_axis(ax, df["N"] if len(df) else [])
         ax.set_yscale("log")
-        ax.set_xlabel("N (samples in the preview, 2N variables)")
-        ax.set_title(f"median QP time per window [{prof}]; hollow: not fitted")
+        ax.set_xlabel("N (samples in the preview, 2N jerks)")
+        what = "QP solve" if quantity == "solve" else "step (window build + solve)"
+        ax.set_title(f"median {what} per window [{prof}]; hollow: not fitted", fontsize=9)
         ax.grid(True, which="both", lw=0.3, alpha=0.5)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7, frameon=False, loc="upper left")
     axes[0].set_ylabel("time (ms)")
     return _save(fig, path)
+
+
+def fig_scale_step(
+    df: pd.DataFrame, fits: pd.DataFrame, cross: pd.DataFrame, path: str | Path
+) -> Path:
+    """:func:`fig_scale_time` of the step, with the crossover of :func:`crossover`."""
+    return fig_scale_time(df, fits, path, quantity="step", cross=cross)
 
 
 def fig_scale_active(df: pd.DataFrame, path: str | Path) -> Path:
@@ -523,7 +708,10 @@ def main_scale(
             pins.unregister()
     fits = fit_slopes(df)
     write_csv(folder / "scale_fits.csv", fits)
+    cross = crossover(df, fits)
+    write_csv(folder / "scale_crossover.csv", cross)
     fig_scale_time(df, fits, folder / "scale_time.png")
+    fig_scale_step(df, fits, cross, folder / "scale_step.png")
     fig_scale_active(df, folder / "scale_active.png")
     print(
         f"\nhorizon study on {base.name}, N = {', '.join(map(str, Ns))}, {windows} windows each -> {folder}"
@@ -542,9 +730,13 @@ def main_scale(
     print("  slope of log(median time) against log(N) (horizons whose reference walk completed):")
     for _, f in fits.iterrows():
         slope = f"{f['slope']:.2f}" if math.isfinite(f["slope"]) else "  nan"
+        name = _entry_label(f["backend"], f["variant"], f["formulation"])
         print(
-            f"    {f['backend'] + '/' + f['variant']:<22} {f['settings']:<14} slope {slope}  (r2 {f['r2']:.3f}, {int(f['n_points'])} points)"
+            f"    {name:<28} {f['settings']:<14} {f['quantity']:<5} slope {slope}  (r2 {f['r2']:.3f}, {int(f['n_points'])} points)"
         )
+    print("  crossover of the best sparse-form step and the guess step:")
+    for _, c in cross.iterrows():
+        print(f"    [{c['settings']}] {c['verdict']}")
     code = 0
     if len(df) and (pd.to_numeric(df["success_rate"], errors="coerce").fillna(1.0) < 1.0).any():
         code = 1
