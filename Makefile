@@ -38,8 +38,11 @@ quick: $(STAMP)
 closed-loop: $(STAMP)
 	$(BIN)/walkqp-bench --scenario perturbed --mode closed-loop --solvers default --repeat 1 --out results/closed-loop $(OK1)
 
+# The horizon study (issue 20, item 5): N = 16..300 samples of 20 ms (0.32 s to 6 s of preview)
+# for solvers/scale.toml (walkqp guess and oracle, pyqpmad hot, HPIPM on the sparse form),
+# 20 windows each: results/scale/ (scale.csv, scale_fits.csv, scale_crossover.csv, figures).
 scale: $(STAMP)
-	$(BIN)/walkqp-bench scale --solvers quick --n 16,25,50,75,100,150,200 --windows 20 --out results $(OK1)
+	$(BIN)/walkqp-bench scale --solvers scale --n 16,25,50,75,100,150,200,300 --windows 20 --out results $(OK1)
 
 # The push-recovery sweep (sweeps/push-recovery.toml: 8 directions x 5 magnitudes x 3 gait
 # instants, 360 tasks) on a Dask LocalCluster, one single-threaded worker process per core:

@@ -92,14 +92,16 @@ def _accuracy_settings(backend: str, eps: float) -> dict[str, Any]:
         "sip": {"eps_abs": eps, "eps_rel": 0.0},
         # HPIPM: its IPM's residual tolerances in SPEED mode with 50 iterations (SPEED
         # stops at 15; ROBUST's iterative refinement took 4x the time for the same
-        # optimum on nominal windows 0-29)
+        # optimum on nominal windows 0-29).  Complementarity eps / 100: HPIPM's tol_comp
+        # bounds each row's t lam, the duality gap sums them over ~400 rows (at eps, 7 of
+        # perturbed's windows 0-99 had a gap over 1e-9; none at eps / 100, one more iteration)
         "hpipm": {
             "mode": "speed",
             "iter_max": 50,
             "tol_stat": eps,
             "tol_eq": eps,
             "tol_ineq": eps,
-            "tol_comp": eps,
+            "tol_comp": eps * 1e-2,
         },
         # Active-set solvers without a tolerance that matters here:
         "quadprog": {},
@@ -145,7 +147,8 @@ def solver_settings(
     kvxopt     feastol, abstol, reltol = eps (as cvxopt)
     qtqp       tol_feas, tol_gap_abs = eps; tol_gap_rel = 0
     sip        eps_abs = eps; eps_rel = 0
-    hpipm      mode = speed; iter_max = 50; tol_stat, tol_eq, tol_ineq, tol_comp = eps
+    hpipm      mode = speed; iter_max = 50; tol_stat, tol_eq, tol_ineq = eps;
+               tol_comp = eps / 100
     quadprog   (none)
     pyqpmad    (none)
     =========  ===============================================================
