@@ -8,6 +8,7 @@ import pytest
 from walkqp import backends as B
 from walkqp.backends import hpipm_c
 from walkqp.backends.budget import Budget, budget_ignored, honours
+from walkqp.bench.metrics import evaluate
 from walkqp.mpc.scenario import builtin_scenarios
 
 AVAILABLE = ("hpipm", "cold") in B.available()
@@ -37,6 +38,9 @@ def assert_matches(w, out, tag) -> None:
         r = qp.P @ out.x + qp.q + qp.G.T @ out.z + qp.A.T @ out.y
         assert np.max(np.abs(r)) < 1e-6, (tag, qp.index)
     assert out.z.shape == (qp.n_ineq,) and np.all(out.z >= -1e-9)
+    # and the benchmark's own rule: primal, dual residuals and duality gap under 1e-9
+    m = evaluate(qp, out, reference_x=w.x, settings_profile="high_accuracy")
+    assert m.success and m.success_rule == "kkt", (tag, qp.index, m)
     assert out.iterations and out.iterations > 0
     assert 0 < out.solve_s <= out.wall_s and out.build_s > 0
 
@@ -163,7 +167,7 @@ def test_a_violated_row_on_a_fixed_state_is_infeasible(rollouts):
 def test_bad_settings_and_formulations_are_refused():
     with pytest.raises(ValueError, match="unknown HPIPM setting"):
         B.make_adapter("hpipm", "cold", extra_settings={"tol_everything": 1e-9})
-    with pytest.raises(ValueError, match="formulations sparse"):
+    with pytest.raises(ValueError, match="formulations sparse and partial:K"):
         B.make_adapter("hpipm", "cold", extra_settings={"formulation": "condensed"})
     with pytest.raises(ValueError, match="unknown HPIPM mode"):
         B.make_adapter("hpipm", "cold", extra_settings={"mode": "fastest"})
@@ -182,3 +186,30 @@ def test_missing_or_broken_library_is_a_skipped_backend(monkeypatch, tmp_path):
     (tmp_path / "libhpipm.so").write_bytes(b"not an ELF file")
     (tmp_path / "libblasfeo.so").write_bytes(b"not an ELF file")
     assert "does not load" in hpipm_c.hpipm_unavailable()
+
+
+@needs_hpipm
+@pytest.mark.parametrize("form", ["partial:5", "partial:15", "partial:25"])
+@pytest.mark.parametrize("scenario", ["nominal", "variable", "fast"])
+def test_partial_condensing_agrees_with_the_reference(form, scenario, rollouts):
+    """HPIPM's own partial condensing (d_part_cond_qp) into blocks of about K stages."""
+    windows = rollouts(scenario).windows[FIRST : FIRST + 4]
+    ad = B.make_adapter("hpipm", "warm", "high_accuracy", extra_settings={"formulation": form})
+    outs = chain(ad, windows, repeats=2)
+    K = int(form.split(":")[1])
+    for w, reps in zip(windows, outs, strict=True):
+        out = reps[-1]
+        assert_matches(w, out, form)
+        M = w.qp.layout.n_samples - w.qp.layout.n_fixed
+        assert out.info["blocks"] == -(-M // K) and out.info["formulation"] == form
+        np.testing.assert_array_equal(reps[0].x, out.x)
+    assert outs[-1][-1].info["warm_start"]
+
+
+def test_formulation_names():
+    from walkqp.backends.hpipm import parse_formulation
+
+    assert parse_formulation("sparse") is None and parse_formulation("partial:15") == 15
+    for bad in ("partial:0", "partial:", "partial:x", "condensed", "dense"):
+        with pytest.raises(ValueError, match="partial:K"):
+            parse_formulation(bad)

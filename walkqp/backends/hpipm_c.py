@@ -97,6 +97,16 @@ def _load(libdir: str) -> ctypes.CDLL:
         "d_ocp_qp_ipm_get_max_res_eq": ([P, P], None),
         "d_ocp_qp_ipm_get_max_res_ineq": ([P, P], None),
         "d_ocp_qp_ipm_get_max_res_comp": ([P, P], None),
+        "d_part_cond_qp_compute_block_size": ([I, I, P], None),
+        "d_part_cond_qp_compute_dim": ([P, P, P], None),
+        "d_part_cond_qp_arg_memsize": ([I], Z),
+        "d_part_cond_qp_arg_create": ([I, P, P], None),
+        "d_part_cond_qp_arg_set_default": ([P], None),
+        "d_part_cond_qp_ws_memsize": ([P, P, P, P], Z),
+        "d_part_cond_qp_ws_create": ([P, P, P, P, P, P], None),
+        "d_part_cond_qp_cond": ([P, P, P, P], None),
+        "d_part_cond_qp_cond_sol": ([P, P, P, P, P, P], None),
+        "d_part_cond_qp_expand_sol": ([P, P, P, P, P], None),
     }
     for name, (args, res) in sig.items():
         f = getattr(lib, name)
@@ -176,6 +186,7 @@ class OcpQp:
         nu: list[int],
         ng: list[int],
         options: dict[str, float | int | str] | None = None,
+        blocks: int | None = None,
     ) -> None:
         lib = hpipm_library()
         self._lib = lib
@@ -200,14 +211,41 @@ class OcpQp:
         lib.d_ocp_qp_create(self._dim, self._qp, mem(lib.d_ocp_qp_memsize(self._dim)))
         self._sol = mem(lib.d_ocp_qp_sol_strsize())
         lib.d_ocp_qp_sol_create(self._dim, self._sol, mem(lib.d_ocp_qp_sol_memsize(self._dim)))
+        # the problem the IPM runs on: this one, or its partial condensing into N2 blocks
+        #: N2 of the partial condensing, or None (the IPM on the N stages)
+        self.n_blocks = None if blocks is None else int(blocks)
+        dim, qp, sol = self._dim, self._qp, self._sol
+        if self.n_blocks is not None:
+            n2 = self.n_blocks
+            if n2 < 1:
+                raise ValueError(f"partial condensing needs at least 1 block, got {n2}")
+            bs = np.zeros(n2 + 1, dtype=np.intc)
+            self._keep.append(bs)
+            lib.d_part_cond_qp_compute_block_size(N, n2, bs.ctypes.data)
+            self.block_size = bs[:n2].tolist()
+            dim = mem(lib.d_ocp_qp_dim_strsize())
+            lib.d_ocp_qp_dim_create(n2, dim, mem(lib.d_ocp_qp_dim_memsize(n2)))
+            lib.d_part_cond_qp_compute_dim(self._dim, bs.ctypes.data, dim)
+            qp = mem(lib.d_ocp_qp_strsize())
+            lib.d_ocp_qp_create(dim, qp, mem(lib.d_ocp_qp_memsize(dim)))
+            sol = mem(lib.d_ocp_qp_sol_strsize())
+            lib.d_ocp_qp_sol_create(dim, sol, mem(lib.d_ocp_qp_sol_memsize(dim)))
+            # d_part_cond_qp_arg / _ws are a pointer and two words: no strsize in the API
+            self._carg = mem(256)
+            lib.d_part_cond_qp_arg_create(n2, self._carg, mem(lib.d_part_cond_qp_arg_memsize(n2)))
+            lib.d_part_cond_qp_arg_set_default(self._carg)
+            self._cws = mem(256)
+            size = lib.d_part_cond_qp_ws_memsize(self._dim, bs.ctypes.data, dim, self._carg)
+            lib.d_part_cond_qp_ws_create(self._dim, bs.ctypes.data, dim, self._carg, self._cws,
+                                         mem(size))  # fmt: skip
+        self._ipm_dim, self._ipm_qp, self._ipm_sol = dim, qp, sol
         self._arg = mem(lib.d_ocp_qp_ipm_arg_strsize())
-        lib.d_ocp_qp_ipm_arg_create(self._dim, self._arg,
-                                    mem(lib.d_ocp_qp_ipm_arg_memsize(self._dim)))  # fmt: skip
+        lib.d_ocp_qp_ipm_arg_create(dim, self._arg, mem(lib.d_ocp_qp_ipm_arg_memsize(dim)))
         self._options: dict[str, float | int] = {}
         self.set_options(options or {})
         self._ws = mem(lib.d_ocp_qp_ipm_ws_strsize())
-        lib.d_ocp_qp_ipm_ws_create(self._dim, self._arg, self._ws,
-                                   mem(lib.d_ocp_qp_ipm_ws_memsize(self._dim, self._arg)))  # fmt: skip
+        lib.d_ocp_qp_ipm_ws_create(dim, self._arg, self._ws,
+                                   mem(lib.d_ocp_qp_ipm_ws_memsize(dim, self._arg)))  # fmt: skip
 
         #: field -> (N + 1, rows, cols) block whose stage slices are the per-stage arrays
         self.blocks: dict[str, np.ndarray] = {}
@@ -261,6 +299,7 @@ class OcpQp:
         self._int = ctypes.c_int()
         self._dbl = ctypes.c_double()
         self._masks_set = [ng[j] for j in range(N + 1)]
+        self._start_pending = False
         for j in range(N + 1):
             if ng[j]:
                 lib.d_ocp_qp_set_lg_mask(j, self._zero[j].ctypes.data, self._qp)
@@ -308,22 +347,32 @@ class OcpQp:
         self._lib.d_ocp_qp_set_all_rowmaj(*self._set_args)
 
     def put_solution(self) -> None:
-        """Copy ``u``, ``x``, ``pi``, ``lam_*`` into HPIPM's solution (the warm start)."""
+        """Copy ``u``, ``x``, ``pi``, ``lam_*`` into HPIPM's solution (the warm start).
+
+        With partial condensing the start is condensed on the next
+        :meth:`solve_only` (``d_part_cond_qp_cond_sol``, after the data's).
+        """
         self._lib.d_ocp_qp_sol_set_all(*self._put_args)
+        self._start_pending = True
 
     def solve(self) -> tuple[int, int]:
-        """``d_ocp_qp_ipm_solve`` on the loaded data; (status, iterations), solution read back."""
-        lib = self._lib
-        lib.d_ocp_qp_ipm_solve(self._qp, self._sol, self._arg, self._ws)
-        lib.d_ocp_qp_ipm_get_status(self._ws, ctypes.byref(self._int))
-        status = self._int.value
-        lib.d_ocp_qp_ipm_get_iter(self._ws, ctypes.byref(self._int))
-        lib.d_ocp_qp_sol_get_all(*self._get_args)
-        return status, self._int.value
+        """:meth:`solve_only` then :meth:`result`."""
+        self.solve_only()
+        return self.result()
 
     def solve_only(self) -> None:
-        """``d_ocp_qp_ipm_solve`` alone (the timed call)."""
-        self._lib.d_ocp_qp_ipm_solve(self._qp, self._sol, self._arg, self._ws)
+        """``d_ocp_qp_ipm_solve`` (the timed call), inside condense / expand with ``blocks``."""
+        lib = self._lib
+        if self.n_blocks is None:
+            lib.d_ocp_qp_ipm_solve(self._qp, self._sol, self._arg, self._ws)
+            return
+        lib.d_part_cond_qp_cond(self._qp, self._ipm_qp, self._carg, self._cws)
+        if self._start_pending:
+            lib.d_part_cond_qp_cond_sol(self._qp, self._ipm_qp, self._sol, self._ipm_sol,
+                                        self._carg, self._cws)  # fmt: skip
+        self._start_pending = False
+        lib.d_ocp_qp_ipm_solve(self._ipm_qp, self._ipm_sol, self._arg, self._ws)
+        lib.d_part_cond_qp_expand_sol(self._qp, self._ipm_sol, self._sol, self._carg, self._cws)
 
     def result(self) -> tuple[int, int]:
         """(status, iterations) of the last solve, and the solution read into the arrays."""

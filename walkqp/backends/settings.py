@@ -92,9 +92,11 @@ def _accuracy_settings(backend: str, eps: float) -> dict[str, Any]:
         "sip": {"eps_abs": eps, "eps_rel": 0.0},
         # HPIPM: its IPM's residual tolerances in SPEED mode with 50 iterations (SPEED
         # stops at 15; ROBUST's iterative refinement took 4x the time for the same
-        # optimum on nominal windows 0-29).  Complementarity eps / 100: HPIPM's tol_comp
-        # bounds each row's t lam, the duality gap sums them over ~400 rows (at eps, 7 of
-        # perturbed's windows 0-99 had a gap over 1e-9; none at eps / 100, one more iteration)
+        # optimum on nominal windows 0-29).  Complementarity eps / 100: the duality gap
+        # sums t lam over ~400 rows (at eps 7 of perturbed's windows 0-99, at eps / 10 4 of
+        # its even windows, had a gap over 1e-9; none at eps / 100).  Where HPIPM's
+        # complementarity floors above it (1.5e-11, fast windows 0 and 160) with the
+        # other residuals met, the adapter takes the iterate (hpipm.COMP_STALL)
         "hpipm": {
             "mode": "speed",
             "iter_max": 50,
