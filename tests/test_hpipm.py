@@ -20,6 +20,12 @@ FIRST, COUNT = 120, 8
 SPREAD = (0, 45, 90, 135, 180, 225, 270, 299)
 
 
+def hp(variant: str, profile: str = "high_accuracy", **extra):
+    """An HPIPM adapter, on its natural (sparse) form unless ``formulation`` says otherwise."""
+    return B.make_adapter("hpipm", variant, profile,
+                          extra_settings={"formulation": "sparse", **extra})  # fmt: skip
+
+
 def objective(qp, x) -> float:
     return float(0.5 * x @ qp.P @ x + qp.q @ x)
 
@@ -61,12 +67,12 @@ def chain(adapter, windows, repeats: int = 2):
 @pytest.mark.parametrize("scenario", builtin_scenarios())
 def test_agrees_with_the_reference_on_every_builtin_scenario(scenario, rollouts):
     ro = rollouts(scenario)
-    cold = B.make_adapter("hpipm", "cold", "high_accuracy")
+    cold = hp("cold")
     spread = [ro.windows[i] for i in SPREAD if i < len(ro.windows)]
     for w in spread:
         assert_matches(w, cold.solve(w.qp, None, None), "cold")
     windows = ro.windows[FIRST : FIRST + COUNT]
-    warm = B.make_adapter("hpipm", "warm", "high_accuracy")
+    warm = hp("warm")
     outs = chain(warm, windows, repeats=3)
     for w, reps in zip(windows, outs, strict=True):
         assert_matches(w, reps[-1], "warm")
@@ -86,7 +92,7 @@ def test_variable_and_fast_sampling_shapes(rollouts):
     wf = rollouts("fast").windows[10]
     nf = wf.qp.layout.n_fixed
     assert nf > 0
-    ad = B.make_adapter("hpipm", "cold", "high_accuracy")
+    ad = hp("cold")
     out = ad.solve(wf.qp, None, None)
     N = wf.qp.layout.n_samples
     np.testing.assert_array_equal(out.x[:nf], wf.qp.b[:nf])
@@ -99,8 +105,8 @@ def test_variable_and_fast_sampling_shapes(rollouts):
 def test_warm_start_is_used(rollouts):
     """The warm start changes HPIPM's iterations on some window (its start is not ignored)."""
     windows = rollouts("nominal").windows[FIRST : FIRST + COUNT]
-    cold = chain(B.make_adapter("hpipm", "cold", "high_accuracy"), windows, repeats=1)
-    warm = chain(B.make_adapter("hpipm", "warm", "high_accuracy"), windows, repeats=1)
+    cold = chain(hp("cold"), windows, repeats=1)
+    warm = chain(hp("warm"), windows, repeats=1)
     assert [c[0].iterations for c in cold] != [w[0].iterations for w in warm]
 
 
@@ -110,9 +116,7 @@ def test_iteration_budget_is_honoured(k, rollouts):
     assert honours("hpipm") == {"iterations"}
     windows = rollouts("perturbed").windows[130:136]
     for variant in ("cold", "warm"):
-        ad = B.make_adapter(
-            "hpipm", variant, "high_accuracy", extra_settings={"budget": Budget("iterations", k)}
-        )
+        ad = hp(variant, budget=Budget("iterations", k))
         for reps in chain(ad, windows, repeats=1):
             out = reps[0]
             assert out.iterations is not None and out.iterations <= k
@@ -144,7 +148,7 @@ def test_a_violated_row_on_a_fixed_state_is_infeasible(rollouts):
     w = rollouts("fast").windows[10]
     st = w.qp.structure
     assert w.qp.layout.n_fixed > 0 and np.min(st.row_sample) >= w.qp.layout.n_fixed
-    ad = B.make_adapter("hpipm", "cold", "high_accuracy")
+    ad = hp("cold")
     rs = np.array(st.row_sample)
     rs[0] = 0
     for shift, status in ((-1.0, "infeasible"), (1.0, "optimal")):
@@ -166,11 +170,11 @@ def test_a_violated_row_on_a_fixed_state_is_infeasible(rollouts):
 @needs_hpipm
 def test_bad_settings_and_formulations_are_refused():
     with pytest.raises(ValueError, match="unknown HPIPM setting"):
-        B.make_adapter("hpipm", "cold", extra_settings={"tol_everything": 1e-9})
-    with pytest.raises(ValueError, match="formulations sparse and partial:K"):
-        B.make_adapter("hpipm", "cold", extra_settings={"formulation": "condensed"})
+        hp("cold", tol_everything=1e-9)
+    with pytest.raises(ValueError, match="unknown formulation 'dense'"):
+        hp("cold", formulation="dense")
     with pytest.raises(ValueError, match="unknown HPIPM mode"):
-        B.make_adapter("hpipm", "cold", extra_settings={"mode": "fastest"})
+        hp("cold", mode="fastest")
     with pytest.raises(ValueError, match="valid variants: cold, warm"):
         B.make_adapter("hpipm", "hot")
 
@@ -194,7 +198,7 @@ def test_missing_or_broken_library_is_a_skipped_backend(monkeypatch, tmp_path):
 def test_partial_condensing_agrees_with_the_reference(form, scenario, rollouts):
     """HPIPM's own partial condensing (d_part_cond_qp) into blocks of about K stages."""
     windows = rollouts(scenario).windows[FIRST : FIRST + 4]
-    ad = B.make_adapter("hpipm", "warm", "high_accuracy", extra_settings={"formulation": form})
+    ad = hp("warm", formulation=form)
     outs = chain(ad, windows, repeats=2)
     K = int(form.split(":")[1])
     for w, reps in zip(windows, outs, strict=True):
@@ -207,9 +211,26 @@ def test_partial_condensing_agrees_with_the_reference(form, scenario, rollouts):
 
 
 def test_formulation_names():
-    from walkqp.backends.hpipm import parse_formulation
+    from walkqp.backends.formulations import mode, why_not
+    from walkqp.backends.hpipm import blocks_of
 
-    assert parse_formulation("sparse") is None and parse_formulation("partial:15") == 15
-    for bad in ("partial:0", "partial:", "partial:x", "condensed", "dense"):
-        with pytest.raises(ValueError, match="partial:K"):
-            parse_formulation(bad)
+    assert blocks_of("sparse", 75) is None and blocks_of("partial:15", 75) == 5
+    assert blocks_of("partial:16", 75) == 5 and blocks_of("condensed", 75) == 1
+    for bad in ("partial:0", "partial:", "partial:x", "dense"):
+        with pytest.raises(ValueError, match="formulation"):
+            blocks_of(bad, 75)
+    # the runner hands HPIPM the condensed window and the name: it assembles its own stages
+    for v in ("cold", "warm"):
+        assert mode("hpipm", v) == "own"
+        assert all(why_not("hpipm", v, f) is None for f in ("sparse", "partial:5", "condensed"))
+
+
+@needs_hpipm
+@pytest.mark.parametrize("scenario", ["nominal", "fast"])
+def test_condensed_is_one_block(scenario, rollouts):
+    """Without a formulation (as every backend) HPIPM solves (12): the window as one block."""
+    w = rollouts(scenario).windows[FIRST]
+    ad = B.make_adapter("hpipm", "cold", "high_accuracy")
+    out = ad.solve(w.qp, None, None)
+    assert out.info["formulation"] == "condensed" and out.info["blocks"] == 1
+    assert_matches(w, out, "condensed")

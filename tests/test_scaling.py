@@ -193,8 +193,7 @@ def test_main_scale_writes_everything(tmp_path, capsys):
 
 def test_formulation_of_a_combination():
     assert formulation_of(Combination("quadprog", "hot", "default")) == "condensed"
-    assert formulation_of(Combination("hpipm", "cold", "default")) == "sparse"
-    osqp = Combination("osqp", "hot", "default", {"formulation": "partial:5"})
+    osqp = Combination("osqp", "hot", "default", formulation="partial:5")
     assert formulation_of(osqp) == "partial:5"
 
 
@@ -269,7 +268,7 @@ def test_scale_runs_hpipm_in_its_sparse_form(tmp_path):
             "settings": ["default"],
             "solver": [
                 {"backend": "walkqp", "variants": ["guess"]},
-                {"backend": "hpipm", "variants": ["cold"]},
+                {"backend": "hpipm", "variants": ["cold"], "formulations": ["sparse"]},
             ],
         },
         "test-scale-hpipm",

@@ -46,15 +46,25 @@ the windows where one is made (``info["setup"]``).  Iterations: HPIPM's own
 count (``d_ocp_qp_ipm_get_iter``); the budget ``iterations:K`` sets
 ``iter_max = K`` (:mod:`walkqp.backends.budget`).  HPIPM has no time limit.
 
-Formulation (``settings["formulation"]``): ``sparse`` (the default: the
-IPM's Riccati recursion runs on the M stages) or ``partial:K``: HPIPM's own
-partial condensing (``d_part_cond_qp``) of the M stages into
-``ceil(M / K)`` blocks of about K stages (HPIPM spreads the remainder: the
-first ``M mod N2`` blocks are one stage longer), the IPM on the blocks, the
-solution expanded back to the stages; condensing and expansion are inside
-``solve_s`` (they are HPIPM's solve).  ``partial:K`` with ``K >= M`` is one
-block (the condensed QP in HPIPM's dense-stage form).  Other names are
-refused with a message.
+Formulation (``settings["formulation"]``, the names of
+:mod:`walkqp.mpc.forms`; the runner hands this backend the condensed window
+and the name, :mod:`walkqp.backends.formulations` ``mode="own"``):
+
+``sparse``
+    its natural form: the IPM's Riccati recursion on the M stages;
+``partial:K``
+    HPIPM's own partial condensing (``d_part_cond_qp``) of the M stages into
+    ``ceil(M / K)`` blocks of about K stages (HPIPM spreads the remainder:
+    the first ``M mod N2`` blocks are one stage longer), the IPM on the
+    blocks, the solution expanded back; condensing and expansion are inside
+    ``solve_s`` (they are HPIPM's solve);
+``condensed`` (also when no name is given, as for every backend)
+    one block: HPIPM's IPM on the condensed QP (12) itself, the 2M jerks.
+
+Other names are refused with the valid ones.  The per-sequence data (A_k,
+B_k, C, alpha, beta) come from :func:`walkqp.mpc.ocp.describe` once per
+sampling sequence; the per-window ones (state, rows, reference, fixed jerks)
+straight from the window's fields that ``describe`` reads.
 """
 
 from __future__ import annotations
@@ -70,25 +80,28 @@ from walkqp.backends.base import BaseAdapter
 from walkqp.backends.contract import SolveOutcome
 from walkqp.backends.hpipm_c import ARG_FIELDS, MODES, STATUS, OcpQp
 from walkqp.backends.warmstart import shift_primal
-from walkqp.mpc.model import output_row, transition
+from walkqp.mpc.forms import parse_formulation
+from walkqp.mpc.ocp import describe
 from walkqp.mpc.qp import WindowQP
 
-__all__ = ["HpipmAdapter", "make_adapter", "FORMULATIONS", "parse_formulation", "stage_data"]
+__all__ = ["HpipmAdapter", "make_adapter", "FORMULATIONS", "blocks_of"]
 
-#: Formulations this backend runs (``partial:K`` for any K >= 1).
-FORMULATIONS = ("sparse", "partial:K")
+#: Formulations this backend runs: the kinds of :func:`walkqp.mpc.forms.parse_formulation`.
+FORMULATIONS = ("condensed", "sparse", "partial:K")
 
 
-def parse_formulation(name: str) -> int | None:
-    """Stages per block of ``partial:K`` (K), or None for ``sparse``; ValueError otherwise."""
-    if name == "sparse":
+def blocks_of(formulation: str, M: int) -> int | None:
+    """HPIPM's N2 for ``formulation`` on M stages: None (``sparse``), ``ceil(M / K)``
+    (``partial:K``), 1 (``condensed``: the whole window one block, the QP (12)).
+
+    Raises :class:`walkqp.mpc.forms.FormulationError` (a ValueError) on another name.
+    """
+    kind, K = parse_formulation(formulation, "hpipm formulation")
+    if kind == "sparse":
         return None
-    head, sep, tail = name.partition(":")
-    if head == "partial" and sep and tail.isdigit() and int(tail) >= 1:
-        return int(tail)
-    raise ValueError(
-        f"hpipm runs the formulations sparse and partial:K (K >= 1 stages a block); got {name!r}"
-    )
+    if kind == "partial":
+        return -(-M // K)
+    return 1
 
 
 #: HPIPM status -> outcome status.
@@ -120,6 +133,7 @@ class _Structure:
     A6: np.ndarray  # (N, 6, 6) blkdiag(A_k, A_k)
     B6: np.ndarray  # (N, 6, 2)
     counts: np.ndarray  # rows of each stage in the last window (its masks)
+    C: np.ndarray  # (3,) the ZMP row of eq. (4)
 
 
 def _blk(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -133,24 +147,16 @@ def _blk(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return A6, B6
 
 
-def stage_data(intervals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """blkdiag(A_k, A_k) (N, 6, 6) and blkdiag(B_k, B_k) (N, 6, 2) of eq. (3), both axes."""
-    pairs = [transition(float(T)) for T in intervals]
-    return _blk(np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs]))
-
-
 class HpipmAdapter(BaseAdapter):
     """HPIPM's OCP-QP IPM on the window's stages (see the module docstring)."""
-
-    adapter_keys = ("formulation",)
 
     def __init__(self, variant: str = "cold", settings: dict[str, Any] | None = None) -> None:
         if variant not in ("cold", "warm"):
             raise ValueError(f"hpipm has variants cold, warm; got {variant!r}")
         super().__init__("hpipm", variant, settings)
-        form = str(self.adapter_options.get("formulation", "sparse"))
-        self.block_stages = parse_formulation(form)
-        self.formulation = form
+        # BaseAdapter keeps settings["formulation"] (default condensed) as self.formulation
+        self.formulation = self.formulation.strip()
+        blocks_of(self.formulation, 1)  # a bad name fails here, with the valid ones
         bad = sorted(set(self.solver_kwargs) - ARG_FIELDS - {"mode"})
         if bad:
             raise ValueError(
@@ -178,19 +184,18 @@ class HpipmAdapter(BaseAdapter):
         M = N - nf
         if M < 1:
             raise ValueError(f"{qp.name}: every jerk is fixed (N = {N}, n_fixed = {nf})")
-        d = qp.precomputed
-        A6, B6 = stage_data(np.asarray(lay.intervals, dtype=float))
+        ocp_data = describe(qp)  # A_k, B_k, C, alpha, beta: what depends on the sequence only
+        A6, B6 = _blk(ocp_data.A, ocp_data.B)
         nx = [0] + [6] * M
         nu = [2] * M + [0]
         ng = [0] + [cap] * M
-        K = self.block_stages
-        ocp = OcpQp(nx, nu, ng, self._options, None if K is None else -(-M // K))
+        ocp = OcpQp(nx, nu, ng, self._options, blocks_of(self.formulation, M))
         ocp.blocks["A"][1:M] = A6[nf + 1 : N]
         ocp.blocks["B"][:M] = B6[nf:N]
         ocp.blocks["R"][:M] = np.eye(2)
-        Q = np.diag([d.beta, d.alpha, 0.0, d.beta, d.alpha, 0.0])
+        Q = np.diag([ocp_data.beta, ocp_data.alpha, 0.0, ocp_data.beta, ocp_data.alpha, 0.0])
         ocp.blocks["Q"][1:] = Q
-        st = _Structure(key, ocp, M, nf, cap, A6, B6, np.full(M + 1, cap))
+        st = _Structure(key, ocp, M, nf, cap, A6, B6, np.full(M + 1, cap), ocp_data.C)
         self._structures[key] = st
         return st, True
 
@@ -227,7 +232,7 @@ class HpipmAdapter(BaseAdapter):
         qb = ocp.blocks["q"]
         qb[1:, 0] = -d.beta * s_ref[nf:, 0]
         qb[1:, 3] = -d.beta * s_ref[nf:, 1]
-        C = output_row(d.com_height, d.gravity)
+        C = st.C
         nrm = np.asarray(rows.normals, dtype=float)
         off = np.asarray(rows.offsets, dtype=float)
         Cb, ub = ocp.blocks["C"], ocp.blocks["ug"]

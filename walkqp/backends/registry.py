@@ -16,6 +16,7 @@ from typing import Any
 
 from walkqp.backends.contract import Adapter, Factory
 from walkqp.backends.daqp import DaqpHotAdapter
+from walkqp.backends.formulations import register_formulations
 from walkqp.backends.osqp import OsqpHotAdapter
 from walkqp.backends.proxqp import ProxqpHotAdapter
 from walkqp.backends.qpmad import QpmadHotAdapter
@@ -195,6 +196,8 @@ def _register_builtins() -> None:
     # HPIPM on the window's stages, through ctypes on the libhpipm.so of the casadi wheel
     for v in ("cold", "warm"):
         register("hpipm", v, "walkqp.backends.hpipm:make_adapter", _hpipm_available)
+        # it assembles its own stages from the condensed window (settings["formulation"])
+        register_formulations("hpipm", v, ("sparse", "partial"), mode="own")
     # qpOASES through the project's own binding (native/qpoases_shim), not qpsolvers
     for v in ("cold", "hot"):
         register(

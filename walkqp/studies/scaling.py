@@ -34,10 +34,9 @@ finished horizons):
 - ``scale_time.png`` (solve), ``scale_step.png`` (step, with the crossover)
   and ``scale_active.png``.
 
-The formulation of a combination is the one it names (``formulation`` in
-its extra settings, or the combination's own field where the runner has
-one), else the backend's natural form (HPIPM: ``sparse``), else
-``condensed``.
+The formulation of a combination is its own (the solver set's
+``formulations``, :class:`walkqp.bench.plan.Combination`); the runner's rows
+carry it.
 """
 
 from __future__ import annotations
@@ -99,8 +98,6 @@ CROSSOVER_COLUMNS = [
     "settings", "guess", "best_sparse", "N_max", "guess_step_at_N_max_s",
     "sparse_step_at_N_max_s", "measured_crossover_N", "fitted_crossover_N", "verdict",
 ]  # fmt: skip
-#: the backends whose natural form is not the condensed one
-NATURAL_FORMULATION = {"hpipm": "sparse"}
 CONDENSED = "condensed"
 WINDOW_COLUMNS = ["N", *COLUMNS]
 #: Shortest preview (s) the paper says the scheme needs to be stable on HRP-2.
@@ -128,9 +125,8 @@ def horizon_scenario(base: Scenario, N: int, windows: int) -> Scenario:
 
 
 def formulation_of(combo: Combination) -> str:
-    """The formulation ``combo`` runs on (see the module docstring)."""
-    own = getattr(combo, "formulation", None) or combo.extra.get("formulation")
-    return str(own or NATURAL_FORMULATION.get(combo.backend, CONDENSED))
+    """The formulation ``combo`` runs on (its own field; ``condensed`` by default)."""
+    return str(getattr(combo, "formulation", None) or CONDENSED)
 
 
 def _mean(s: pd.Series) -> float:
@@ -195,7 +191,6 @@ def scale_point(
                 & (t["variant"] == combo.variant)
                 & (t["settings"] == combo.settings)
             )
-            # rows carry the formulation once the runner writes it (one per key until then)
             return sel & (t["formulation"] == form) if "formulation" in t else sel
 
         g = df[mine(df)]
