@@ -483,6 +483,11 @@ def _label(b: str, v: str, s: str, several_settings: bool) -> str:
     return f"{b}/{v}" + (f" [{s}]" if several_settings else "")
 
 
+#: markers of the non-condensed forms (the condensed one keeps its variant's marker);
+#: the line style is the variant's, the colour the backend's
+_FORM_MARKER = {"sparse": "v", "partial": "P"}
+
+
 def _entry_label(b: str, v: str, form: str) -> str:
     return f"{b}/{v}" + ("" if form == CONDENSED else f" ({form})")
 
@@ -535,7 +540,7 @@ def fig_scale_time(
             colour = backend_color(b)
             name = _entry_label(b, v, form)
             label = f"{name}: slope {slope:.2f}" if math.isfinite(slope) else f"{name}: no fit"
-            marker = variant_marker(v) if form == CONDENSED else "D"
+            marker = _FORM_MARKER.get(form.split(":")[0], variant_marker(v))
             ax.plot(N[good], t[good] * 1e3, ls="none", marker=marker, color=colour, mfc="none",
                     ms=5)  # fmt: skip
             ax.plot(N[full], t[full] * 1e3, ls="none", marker=marker, color=colour, ms=5,
