@@ -9,7 +9,9 @@ one process, so the difference is the per-call overhead::
 
 It prints the mean time of a ``casadi.conic(..., "hpipm")`` call, of the
 ctypes path's copy-in + solve + read-back (:class:`OcpQp`), and of
-``d_ocp_qp_ipm_solve`` alone, and both paths' iteration counts.  CasADi's
+``d_ocp_qp_ipm_solve`` alone, and both paths' iteration counts; then a call of
+FATROP (the wheel's other OCP solver, reachable only through
+``casadi.conic(..., "fatrop")``) on the same QP.  CasADi's
 interface (casadi/interfaces/hpipm/hpipm_interface.cpp) also creates HPIPM's
 dimensions and QP anew on every call and bounds every variable with a finite
 stand-in for infinity instead of masking the unused sides.
@@ -60,6 +62,20 @@ def main(n: int = 3000) -> None:
           f"({solver.stats()['iter_count']} iterations)")  # fmt: skip
     print(f"ctypes load + solve + read back:   {t_ctypes * 1e6:8.1f} us ({iters} iterations)")
     print(f"ctypes d_ocp_qp_ipm_solve alone:   {t_solve * 1e6:8.1f} us")
+    # FATROP, the other OCP solver in the wheel, through its conic plugin (the only way in)
+    fat = ca.conic("F", "fatrop", {"h": H.sparsity(), "a": A.sparsity()},
+                   {"print_time": False, "fatrop": {"print_level": 0}})  # fmt: skip
+    x_fat = np.array(fat(**args)["x"]).ravel()
+    assert abs(x_fat[1] - 0.25) < 1e-6
+    t_fat = mean(lambda: fat(**args)) if n <= 500 else mean_n(lambda: fat(**args), 500)
+    print(f"casadi.conic('fatrop') call:       {t_fat * 1e6:8.1f} us")
+
+
+def mean_n(f, n: int) -> float:
+    t = time.perf_counter()
+    for _ in range(n):
+        f()
+    return (time.perf_counter() - t) / n
 
 
 if __name__ == "__main__":
