@@ -215,9 +215,10 @@ class HpipmAdapter(BaseAdapter):
         free = stage >= 1
         counts = np.bincount(stage[free], minlength=lay.n_samples - nf + 1)
         order = np.argsort(stage, kind="stable")
-        starts = np.concatenate(([0], np.cumsum(np.bincount(stage[order] - stage.min()))))
+        low = int(stage.min()) if rs.size else 0
+        starts = np.concatenate(([0], np.cumsum(np.bincount(stage[order] - low))))
         slot = np.empty(rs.size, dtype=np.intp)
-        slot[order] = np.arange(rs.size) - starts[stage[order] - stage.min()]
+        slot[order] = np.arange(rs.size) - starts[stage[order] - low]
         st, setup = self._structure(qp, int(counts.max()) if counts.size else 0)
         ocp, M = st.ocp, st.M
         x0 = np.asarray(rows.state, dtype=float).T.reshape(6)  # [x axis; y axis]
