@@ -577,7 +577,8 @@ def make_tasks(
         toml = to_toml(cell.scenario)
         for backend, group in groups.items():
             gc = tuple(
-                (c.backend, c.variant, c.settings, tuple(sorted(c.extra.items()))) for c in group
+                (c.backend, c.variant, c.settings, tuple(sorted(_task_extra(c).items())))
+                for c in group
             )
             payload = {
                 "sweep": spec.name,
@@ -608,6 +609,17 @@ def make_tasks(
 
 
 #: Columns of every row after the axis columns (which come first, in file order).
+def _task_extra(c: Any) -> dict[str, Any]:
+    """A combination's extra settings as its task carries them, with its formulation.
+
+    The formulation rides along only when it is not ``condensed``, so the
+    task ids of condensed combinations are those of the runs before
+    formulations existed (``--resume`` keeps their files).
+    """
+    form = getattr(c, "formulation", "condensed")
+    return {**c.extra, **({"formulation": form} if form != "condensed" else {})}
+
+
 ROW_COLUMNS = [
     "budget",
     "backend",
@@ -647,4 +659,5 @@ ROW_COLUMNS = [
     "blas",
     "env_id",
     "task_wall_s",
+    "formulation",
 ]

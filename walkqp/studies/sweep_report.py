@@ -190,10 +190,14 @@ def fig_horizon(t: pd.DataFrame, path: Path) -> Path:
 
     periods = sorted(t[per].unique()) if per else [None]
     fills = ["full", "none", "left", "bottom"]
-    for key, g in t.groupby(["backend", "variant", "settings", *([per] if per else [])], sort=True):
+    if "formulation" not in t.columns:
+        t = t.assign(formulation="condensed")
+    keys = ["backend", "variant", "settings", *([per] if per else []), "formulation"]
+    for key, g in t.groupby(keys, sort=True):
         g = g.sort_values("N")
-        b, v = key[0], key[1]
-        lab = f"{b}/{v}" + (f" T={key[3]:g}" if per else "")
+        b, v, form = key[0], key[1], key[-1]
+        lab = f"{b}/{v}" + ("" if form == "condensed" else f" ({form})")
+        lab += f" T={key[3]:g}" if per else ""
         fill = fills[periods.index(key[3]) % len(fills)] if per else "full"
         for ax, col in zip(
             axes, ("time_median_s", "iterations_mean", "guess_hit_rate"), strict=True
@@ -405,6 +409,7 @@ def write_report(folder: Path, table: pd.DataFrame, spec: SweepSpec | None = Non
                 "backend",
                 "variant",
                 "settings",
+                *(["formulation"] if "formulation" in table.columns else []),
                 "budget",
                 "success_rate",
                 "time_median_s",

@@ -224,7 +224,11 @@ def run_task(task: Task) -> pd.DataFrame:
     t0 = time.perf_counter()
     pins = pin_threads()
     try:
-        combos = [Combination(b, v, s, dict(extra)) for b, v, s, extra in task.combos]
+        combos = []
+        for b, v, s, extra in task.combos:
+            extra = dict(extra)
+            form = str(extra.pop("formulation", "condensed"))  # sweep._task_extra
+            combos.append(Combination(b, v, s, extra, formulation=form))
         cfg = RunConfig(
             settings=tuple(dict.fromkeys(c.settings for c in combos)),
             repeat=task.repeat,
@@ -248,14 +252,20 @@ def run_task(task: Task) -> pd.DataFrame:
         pins.unregister() if hasattr(pins, "unregister") else None
     env = worker_environment()
     first_qp = next((w.qp for w in ro_ref.windows if w.qp is not None), None)
-    by_key = {(s.backend, s.variant, s.settings): s for s in summaries or []}
+    by_key = {
+        (s.backend, s.variant, s.settings, getattr(s, "formulation", "condensed")): s
+        for s in summaries or []
+    }
     out = []
     for c in combos:
-        g = rows[
+        sel = (
             (rows["backend"] == c.backend)
             & (rows["variant"] == c.variant)
             & (rows["settings"] == c.settings)
-        ]
+        )
+        if "formulation" in rows:
+            sel &= rows["formulation"] == c.formulation
+        g = rows[sel]
         stats = _combo_stats(g)
         s = by_key.get(c.key)
         if s is not None:
@@ -295,6 +305,7 @@ def run_task(task: Task) -> pd.DataFrame:
             task_id=task.task_id,
             **env,
             task_wall_s=time.perf_counter() - t0,
+            formulation=c.formulation,
         )
         out.append(row)
     return _typed(pd.DataFrame(out), [k for k, _ in task.values])
