@@ -73,13 +73,42 @@ class Gait:
     footsteps: tuple[Footstep, ...] = ()
 
 
+#: jrl-walkgen's kinematic reachability polygon (RelativeFeetInequalities): where a
+#: left foot may land in the frame of the right foot it steps from (x forward, y left);
+#: a right foot's polygon is its mirror.  Its lowest edge, y = 0.2 m, is the minimum
+#: lateral distance between the feet centres.
+DEFAULT_REACH: tuple[tuple[float, float], ...] = (
+    (-0.28, 0.2),
+    (-0.2, 0.3),
+    (0.0, 0.4),
+    (0.2, 0.3),
+    (0.28, 0.2),
+)
+
+
 @dataclass(frozen=True)
 class MPC:
-    """Gains of eq. (11) and the preview length T^p (seconds)."""
+    """Gains of eq. (11), the preview length T^p (seconds) and the footstep mode.
+
+    ``footsteps = "fixed"`` (default) walks the predefined plan of [gait] with
+    objective (11).  ``"free"`` places the next footsteps automatically (Herdt
+    et al. 2010, :mod:`walkqp.mpc.freesteps`): the landing positions in the
+    preview are variables, the objective tracks ``velocity_ref`` (m/s, in the
+    frame of the reference heading ``yaw_rate_ref * t``) with weight ``alpha``
+    and pulls the ZMP to the centre of its foot with weight ``beta`` (the jerk
+    weight is 1), each foot's yaw is ``yaw_rate_ref`` (rad/s) times its landing
+    time, and every landing lies in ``reach`` (vertices of a convex polygon, a
+    left foot in the frame of the right foot it steps from; mirrored for a right
+    foot).  The support timing stays the one of [gait].
+    """
 
     alpha: float = 10.0
     beta: float = 2.0
     preview: float = 1.5
+    footsteps: str = "fixed"
+    velocity_ref: tuple[float, float] = (0.0, 0.0)
+    yaw_rate_ref: float = 0.0
+    reach: tuple[tuple[float, float], ...] = DEFAULT_REACH
 
 
 @dataclass(frozen=True)
@@ -226,6 +255,11 @@ def _intervals(v: Any) -> str | None:
     return None if ok else "must be a non-empty list of positive numbers (seconds)"
 
 
+def _points(v: Any) -> str | None:
+    ok = isinstance(v, list) and len(v) >= 3 and all(_pair(p) is None for p in v)
+    return None if ok else "must be a list of at least three points [x, y] (m)"
+
+
 def _string(v: Any) -> str | None:
     return None if isinstance(v, str) else "must be a string"
 
@@ -248,7 +282,15 @@ _SCHEMA: dict[str, dict[str, Check]] = {
         "initial_double_support": _positive,
         "footsteps": lambda v: None if isinstance(v, list) else "must be an array of tables",
     },
-    "mpc": {"alpha": _nonneg, "beta": _nonneg, "preview": _positive},
+    "mpc": {
+        "alpha": _nonneg,
+        "beta": _nonneg,
+        "preview": _positive,
+        "footsteps": _choice("fixed", "free"),
+        "velocity_ref": _pair,
+        "yaw_rate_ref": lambda v: None if _num(v) else "must be a number (rad/s)",
+        "reach": _points,
+    },
     "sampling": {
         "scheme": _choice("constant", "variable", "fast"),
         "period": _positive,
@@ -367,7 +409,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         description=data.get("description", ""),
         robot=Robot(**floats(section("robot"))),
         gait=Gait(**floats(gait_d), footsteps=tuple(steps)),
-        mpc=MPC(**floats(section("mpc"))),
+        mpc=_mpc(section("mpc"), floats),
         sampling=Sampling(**sampling_d),
         run=Run(**floats(section("run"))),
         pushes=tuple(pushes),
@@ -376,6 +418,49 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
     )
     _check_consistency(sc, source, set(section("sampling")))
     return sc
+
+
+def _mpc(d: dict[str, Any], floats: Callable[[dict[str, Any]], dict[str, Any]]) -> MPC:
+    """The [mpc] table as :class:`MPC` (lists of numbers as tuples of floats)."""
+    d = floats(d)
+    if "velocity_ref" in d:
+        d["velocity_ref"] = tuple(float(v) for v in d["velocity_ref"])
+    if "reach" in d:
+        d["reach"] = tuple((float(p[0]), float(p[1])) for p in d["reach"])
+    return MPC(**d)
+
+
+def _check_free_steps(sc: Scenario, source: str) -> None:
+    """Free footsteps: constant sampling, and a convex ``reach`` that keeps the feet apart."""
+    m, r = sc.mpc, sc.robot
+    if m.footsteps != "free":
+        return
+    if sc.sampling.scheme != "constant":
+        raise ScenarioError(
+            source,
+            "sampling.scheme",
+            f"mpc.footsteps = 'free' needs the 'constant' scheme, got {sc.sampling.scheme!r}",
+        )
+    pts = m.reach
+    n = len(pts)
+    turns = [
+        (pts[(i + 1) % n][0] - pts[i][0]) * (pts[(i + 2) % n][1] - pts[(i + 1) % n][1])
+        - (pts[(i + 1) % n][1] - pts[i][1]) * (pts[(i + 2) % n][0] - pts[(i + 1) % n][0])
+        for i in range(n)
+    ]
+    if not (all(c > 1e-12 for c in turns) or all(c < -1e-12 for c in turns)):
+        raise ScenarioError(
+            source, "mpc.reach", "must be the vertices of a convex polygon, in order"
+        )
+    width = r.foot_width - 2 * r.margin
+    low = min(p[1] for p in pts)
+    if low < width - _TOL:
+        raise ScenarioError(
+            source,
+            "mpc.reach",
+            f"reaches y = {low} m from the other foot, closer than the foot width {width} m:"
+            " the feet could overlap",
+        )
 
 
 def _check_consistency(sc: Scenario, source: str, sampling_keys: set[str]) -> None:
@@ -459,6 +544,7 @@ def _check_consistency(sc: Scenario, source: str, sampling_keys: set[str]) -> No
                     f"the {fs.side} foot at ({fs.x}, {fs.y}) overlaps the other foot at {other}",
                 )
             prev[fs.side] = (fs.x, fs.y)
+    _check_free_steps(sc, source)
     for i, p in enumerate(sc.pushes):
         if p.window >= sc.run.windows:
             raise ScenarioError(
@@ -520,7 +606,7 @@ def to_toml(sc: Scenario) -> str:
     lines = [f"name = {fmt(sc.name)}", f"description = {fmt(sc.description)}", ""]
     for sect in ("robot", "gait", "mpc", "sampling", "run", "baseline"):
         d = asdict(getattr(sc, sect))
-        steps = d.pop("footsteps", None)
+        steps = d.pop("footsteps", None) if sect == "gait" else None
         lines.append(f"[{sect}]")
         lines += [f"{k} = {fmt(v)}" for k, v in d.items()]
         lines.append("")
