@@ -6,7 +6,10 @@ qpsolvers' convention::
     minimize    1/2 x' P x + q' x
     subject to  G x <= h,   A x = b
 
-with ``x = U = [U^x; U^y]`` the stacked CoM jerks of both axes (2N variables).
+with ``x = U = [U^x; U^y]`` the stacked CoM jerks of both axes (2N variables);
+with automatic footstep placement (:mod:`walkqp.mpc.freesteps`) the m_f free
+footstep positions follow, ``x = [U^x; U^y; F^x; F^y]`` (2N + 2 m_f), so
+``U = x[:2N]`` holds for both.
 Besides the matrices it carries its *layout*: which sample of the preview each
 inequality row belongs to, which edge of which support polygon it is, and the
 sampling sequence {T_k}; the hot start (sliding active set, feasible initial
@@ -50,6 +53,22 @@ class WindowLayout:
     n_fixed : int
         Number of leading jerks per axis fixed by equality rows (fast
         sampling, eq. 16c); 0 otherwise.
+    row_kind : (m,) int array or None
+        Free footsteps (:mod:`walkqp.mpc.freesteps`): ``ROW_ZMP`` (0) for a ZMP
+        row (sample, polygon, edge), ``ROW_STEP`` (1) for a kinematic row (step,
+        edge); None (every row a ZMP row) for a predefined plan.  The ZMP rows
+        come first, sample by sample (``rows_per_sample`` counts them only), then
+        the kinematic rows step by step.
+    row_foot : (m,) int array or None
+        Free footsteps: for a ZMP row the id of the foot whose polygon it is
+        (-1 for the hull of two placed feet); for a kinematic row the id of the
+        step it constrains.
+    step_foot : tuple of int
+        Foot id of each step variable, in the order of x = [U^x, U^y, F^x, F^y];
+        empty for a predefined plan.
+    placed : (n, 4) float array or None
+        Free footsteps: [id, x, y, yaw] of the feet already on the ground when
+        the window was built (what rebuilding the window reads).
     row_offsets : (N,) int array
         First row of each sample (derived).
     polygon_span : dict
@@ -65,6 +84,10 @@ class WindowLayout:
     sample_phase: tuple[str, ...]
     sample_polygon: np.ndarray
     n_fixed: int = 0
+    row_kind: np.ndarray | None = field(default=None, compare=False)
+    row_foot: np.ndarray | None = field(default=None, compare=False)
+    step_foot: tuple[int, ...] = ()
+    placed: np.ndarray | None = field(default=None, repr=False, compare=False)
     row_offsets: np.ndarray = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
     polygon_span: dict[int, tuple[int, int]] = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
 
@@ -87,6 +110,11 @@ class WindowLayout:
     @property
     def n_samples(self) -> int:
         return int(self.intervals.shape[0])
+
+    @property
+    def n_steps(self) -> int:
+        """m_f, the number of free footstep positions (2 m_f variables after U)."""
+        return len(self.step_foot)
 
 
 @dataclass(frozen=True)
