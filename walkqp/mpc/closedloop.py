@@ -16,16 +16,27 @@ The formulation has no capturability constraint, so the CoM can diverge while
 every QP stays feasible: the rollout ends with status ``fall`` when the CoM's
 ground projection leaves the support polygon by more than
 ``run.fall_distance``.  An infeasible QP ends it with ``infeasible``.
+
+With automatic footstep placement (``mpc.footsteps = "free"``,
+:mod:`walkqp.mpc.freesteps`) the windows come from a
+:class:`walkqp.mpc.freesteps.FreeStepBuilder`, and a free step becomes fixed at
+its touchdown: when the control period that is applied ends at or after the
+landing time of a step variable of the window, the foot is placed where that
+window's solution puts it (the last plan before landing), and every later
+window sees it as a placed foot.  The rollout records each step's placed and
+first planned position (:attr:`Rollout.footsteps`), and its timeline is the
+walk's: the polygons of the placed feet.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from walkqp.mpc.gait import Timeline, build_timeline
+from walkqp.mpc.freesteps import Foot, FreeStepBuilder, planned_feet
+from walkqp.mpc.gait import Phase, Timeline, build_timeline
 from walkqp.mpc.model import step, transition, zmp
 from walkqp.mpc.qp import WindowQP
 from walkqp.mpc.sampling import SamplingError, SamplingScheme
@@ -107,18 +118,22 @@ class Rollout:
     columns t, com_{x,y}, com_v{x,y}, com_a{x,y}, zmp_{x,y}, support.
     ``windows`` holds the recorded windows only (index 0 = first recorded);
     ``prime`` is the last settling window (index -1), the one a warm or hot
-    start of window 0 would come from.
+    start of window 0 would come from.  ``footsteps`` (free footsteps only):
+    one row per step that entered a preview, with columns :data:`FOOTSTEP_COLUMNS`
+    (``x``, ``y`` the placed position, NaN if it never landed; ``planned_x``,
+    ``planned_y`` the first plan of it, with the window that made it).
     """
 
     scenario: Scenario
     timeline: Timeline
-    builder: WindowBuilder
+    builder: WindowBuilder | FreeStepBuilder
     windows: list[WindowRecord] = field(default_factory=list)
     trajectory: dict[str, list] = field(default_factory=dict)
     status: str = "complete"
     message: str = ""
     build_times: list[float] = field(default_factory=list)
     prime: WindowRecord | None = None
+    footsteps: list[dict] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -150,10 +165,83 @@ def initial_state(builder: WindowBuilder) -> np.ndarray:
     return s
 
 
-def make_builder(sc: Scenario) -> WindowBuilder:
-    """Timeline, sampling scheme and window builder of a scenario."""
+def make_builder(sc: Scenario) -> WindowBuilder | FreeStepBuilder:
+    """Timeline, sampling scheme and window builder of a scenario (free footsteps: its own)."""
     tl = build_timeline(sc)
-    return WindowBuilder(sc, tl, SamplingScheme(sc.sampling, sc.mpc.preview, tl))
+    scheme = SamplingScheme(sc.sampling, sc.mpc.preview, tl)
+    if sc.mpc.footsteps == "free":
+        return FreeStepBuilder(sc, tl, scheme)
+    return WindowBuilder(sc, tl, scheme)
+
+
+#: Columns of :attr:`Rollout.footsteps`.
+FOOTSTEP_COLUMNS = ("step", "side", "x", "y", "yaw", "planned_x", "planned_y", "planned_window")
+
+
+class _Touchdown:
+    """The free steps of a rollout: placed at touchdown from the last plan before it."""
+
+    def __init__(self, builder: FreeStepBuilder) -> None:
+        self.builder = builder
+        self.plan = builder.plan
+        self.placed: dict[int, Foot] = self.plan.initial_feet()
+        self.first: dict[int, tuple[np.ndarray, int]] = {}
+
+    def after(self, qp: WindowQP, x: np.ndarray, t_end: float) -> None:
+        """Record the plan of ``qp``'s solution; place the steps landing by ``t_end``."""
+        for f, xy in planned_feet(qp, x).items():
+            self.first.setdefault(f, (xy, qp.index))
+            if self.plan.t_land[f] <= t_end + 1e-9 and f not in self.placed:
+                self.placed[f] = Foot(
+                    f, self.plan.side[f], float(xy[0]), float(xy[1]), self.plan.yaw(f)
+                )
+
+    def support(self, t: float):  # noqa: ANN201
+        return self.plan.support_polygon(t, self.placed)
+
+    def table(self) -> list[dict]:
+        rows = []
+        for f in sorted(set(self.first) | set(self.placed)):
+            p = self.placed.get(f)
+            xy, w = self.first.get(f, (np.full(2, np.nan), -1))
+            rows.append(
+                {
+                    "step": f,
+                    "side": self.plan.side[f],
+                    "x": p.x if p else float("nan"),
+                    "y": p.y if p else float("nan"),
+                    "yaw": p.yaw if p else self.plan.yaw(f),
+                    "planned_x": float(xy[0]),
+                    "planned_y": float(xy[1]),
+                    "planned_window": int(w),
+                }
+            )
+        return rows
+
+    def timeline(self) -> Timeline:
+        """The walk's timeline: the placed feet at their positions, their phases' polygons."""
+        tl, plan, placed = self.plan.timeline, self.plan, self.placed
+        names = {f.name for f in fields(tl.feet[0])} if tl.feet else set()
+        feet = []
+        for f in tl.feet:
+            p = placed.get(f.index)
+            if p is None:
+                feet.append(f)
+                continue
+            change = {"x": p.x, "y": p.y}
+            if "yaw" in names:
+                change["yaw"] = p.yaw
+            feet.append(replace(f, **change))
+        phases: list[Phase] = []
+        for ph in tl.phases:
+            if all(i in placed for i in ph.feet):
+                if ph.kind == "double":
+                    poly = plan.hull(placed[min(ph.feet)], placed[max(ph.feet)])
+                else:
+                    poly = plan.foot_polygon(placed[ph.feet[0]])
+                ph = replace(ph, polygon=poly)
+            phases.append(ph)
+        return Timeline(tuple(feet), tuple(phases), tl.ends)
 
 
 def rollout(
@@ -183,6 +271,7 @@ def rollout(
     state = initial_state(builder)
     applied = np.zeros((0, 2))
     settle = sc.settle_windows
+    free = _Touchdown(builder) if isinstance(builder, FreeStepBuilder) else None
 
     def record_state(t: float) -> None:
         z = zmp(state, h, g)
@@ -228,6 +317,8 @@ def rollout(
                     fixed=applied,
                     name=name,
                 )
+            elif free is not None:
+                qp = builder.build(t, state, free.placed, index=rec, name=name)
             else:
                 qp = builder.build(t, state, index=rec, name=name)
         except SamplingError as exc:
@@ -260,8 +351,12 @@ def rollout(
         u = np.array([res.x[j], res.x[N + j]])
         applied = np.vstack([applied, u])
         state = step(state, u, dt)
-        support = builder.timeline.phase_at(t + dt).polygon
-        off = float(support.distance_outside(state[0]))
+        if free is not None:
+            free.after(qp, res.x, t + dt)
+            support = free.support(t + dt)
+        else:
+            support = builder.timeline.phase_at(t + dt).polygon
+        off = float(support.distance_outside(state[0])) if support is not None else 0.0
         if off > sc.run.fall_distance:
             out.status = "fall"
             out.message = f"window {rec} (t = {t + dt:.3f} s): the CoM is {off:.3f} m outside the support polygon"
@@ -270,4 +365,7 @@ def rollout(
             break
     else:
         record_state((settle + sc.run.windows) * dt)
+    if free is not None:
+        out.footsteps = free.table()
+        out.timeline = free.timeline()
     return out
