@@ -65,7 +65,12 @@ from walkqp.solver import (
     solve_equality,
     structured,
 )
-from walkqp.solver.hotstart import feasible_point, guess_active_set
+from walkqp.solver.hotstart import (
+    feasible_point,
+    free_feasible_point,
+    guess_active_set,
+    guess_free_steps,
+)
 from walkqp.solver.result import ActiveSetResult
 from walkqp.solver.resume import resume, resume_scratch
 from walkqp.solver.sampled import SampledRows
@@ -227,6 +232,8 @@ class HomegrownAdapter:
     ) -> SolveOutcome:
         if self.variant == "floor":
             return self._floor(qp)
+        if qp.layout.row_kind is not None:
+            return self._solve_free(qp, previous, previous_qp)
         wall0 = time.perf_counter_ns()
         geo = qp.geometry
         oracle = self._oracle_set(qp) if self.variant == "oracle" else None
@@ -358,6 +365,72 @@ class HomegrownAdapter:
             working_set=np.asarray(res.working_set, dtype=int),
             reason=note,
         )
+
+    def _solve_free(
+        self, qp: WindowQP, previous: SolveOutcome | None, previous_qp: WindowQP | None
+    ) -> SolveOutcome:
+        """A free-footstep window (:mod:`walkqp.mpc.freesteps`): the dense Python method.
+
+        Its 2N + 2 m_f variables have no 2N structure for the compiled path: the
+        guess is :func:`walkqp.solver.hotstart.guess_free_steps` (the sliding
+        guess with the step rows), the first subproblem and the primal method run
+        on the dense G with the window's own H^-1, L and L^-1 (``qp.precomputed``),
+        and the feasible point is :func:`walkqp.solver.hotstart.free_feasible_point`
+        (the previous step plan, the ZMP at the feet, eq. 14).  Timed as the other
+        variants: the guess, the first subproblem and, when it is not optimal, the
+        feasible point and the rest of the method.
+        """
+        wall0 = time.perf_counter_ns()
+        oracle = self._oracle_set(qp) if self.variant == "oracle" else None
+        prev_ws = prev_x = None
+        if (
+            self.variant == "guess"
+            and previous is not None
+            and previous_qp is not None
+            and previous.working_set is not None
+            and previous_qp.layout.row_kind is not None
+        ):
+            prev_ws = np.ascontiguousarray(previous.working_set, dtype=np.intp)
+            prev_x = previous.x
+        Hinv = qp.precomputed.Hinv
+        t0 = time.perf_counter_ns()
+        if prev_ws is not None:
+            rows = guess_free_steps(previous_qp, prev_ws, qp)
+        elif oracle is not None:
+            rows = oracle
+        else:
+            rows = np.zeros(0, dtype=np.intp)
+        G = qp.G
+        res, start = first_iteration(
+            qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=Hinv,
+            feas_tol=self._feas_tol, dual_tol=self._dual_tol,
+        )  # fmt: skip
+        kept = rows
+        if res is None:
+            if start is not None:
+                x0 = start
+            else:
+                x0, kept = free_feasible_point(qp, rows, previous_qp, prev_x)
+            res = self._run(qp, x0, kept, G)
+        note = ""
+        if res.status == "infeasible_start" and len(kept):
+            note = "fallback: the guessed initial point was infeasible, cold start"
+            x0, kept = free_feasible_point(qp, np.zeros(0, dtype=np.intp))
+            res = self._run(qp, x0, kept, G)
+        t1 = time.perf_counter_ns()
+        if self.variant == "guess" and prev_ws is None:
+            note = note or "no previous working set: cold start"
+        if len(kept) < len(rows):
+            note = (note + "; " if note else "") + (
+                f"{len(rows) - len(kept)} guessed rows were not active at U0 and were dropped"
+            )
+        return SolveOutcome(
+            x=res.x, y=res.y, z=res.z, status=res.status, found=res.status == "optimal",
+            solve_s=(t1 - t0) * 1e-9, build_s=None, wall_s=(time.perf_counter_ns() - wall0) * 1e-9,
+            iterations=res.iterations, active_set_changes=res.added + res.removed,
+            n_active=int(len(res.working_set)), working_set=np.asarray(res.working_set, dtype=int),
+            reason=note,
+        )  # fmt: skip
 
     def _run(self, qp: WindowQP, x0: np.ndarray, kept: np.ndarray, G: Any):
         """The primal active-set solve from ``x0`` and ``kept``, with the precomputed factors.

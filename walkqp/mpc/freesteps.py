@@ -200,7 +200,7 @@ def free_data(
 
 
 class FreeStepPlan:
-    """Timing, sides, yaws and polygons of a free-footstep walk.
+    """Timing, sides, yaws and polygons of a free-footstep walk (a window's ``geometry``).
 
     The phases, their times and the foot ids come from the scenario's timeline
     (a4); the positions there are ignored except those of the two initial feet.
@@ -301,7 +301,7 @@ class FreeStepBuilder:
         self.timeline = timeline
         self.scheme = scheme
         self.plan = FreeStepPlan(scenario, timeline)
-        self.geometry = None
+        self.geometry = self.plan
         self._base: dict[int, SamplingData] = {}
         self._free: dict[tuple[int, bytes], FreeStepData] = {}
         self._hulls: dict[tuple, Polygon] = {}
@@ -398,6 +398,7 @@ class FreeStepBuilder:
         h_rows: list[np.ndarray] = []
         per_sample = np.zeros(N, dtype=int)
         row_sample, row_edge, row_polygon, row_foot, row_kind = [], [], [], [], []
+        normals: list[np.ndarray] = []
         for k, (poly, _rf, other) in enumerate(supports):
             if poly == -1:
                 ph = plan.timeline.phases[int(phase[k])]
@@ -417,6 +418,7 @@ class FreeStepBuilder:
                 g[:, 2 * N + var[poly]] = -a[:, 0]
                 g[:, 2 * N + m + var[poly]] = -a[:, 1]
             G_rows.append(g)
+            normals.append(a)
             h_rows.append(b - a @ Z0[k])
             per_sample[k] = c
             row_sample += [k] * c
@@ -444,6 +446,7 @@ class FreeStepBuilder:
             else:
                 raise ValueError(f"{name}: foot {f} steps from foot {p}, neither placed nor free")
             G_rows.append(g)
+            normals.append(a)
             h_rows.append(hk)
             row_sample += [first_sample[f]] * c
             row_edge += list(range(c))
@@ -481,6 +484,7 @@ class FreeStepBuilder:
             n_fixed=0,
             row_kind=ints(row_kind),
             row_foot=ints(row_foot),
+            row_normal=np.vstack(normals),
             step_foot=tuple(free),
             placed=placed_arr,
         )
@@ -497,7 +501,7 @@ class FreeStepBuilder:
             state=state,
             sampling_id=fd.sampling_id,
             precomputed=fd,
-            geometry=None,
+            geometry=plan,
             name=name,
             structure=None,
         )

@@ -63,6 +63,9 @@ class WindowLayout:
         Free footsteps: for a ZMP row the id of the foot whose polygon it is
         (-1 for the hull of two placed feet); for a kinematic row the id of the
         step it constrains.
+    row_normal : (m, 2) float array or None
+        Free footsteps: the unit normal of each row (a ZMP row's rotated edge
+        normal, a kinematic row's rotated reach-polygon normal).
     step_foot : tuple of int
         Foot id of each step variable, in the order of x = [U^x, U^y, F^x, F^y];
         empty for a predefined plan.
@@ -86,6 +89,7 @@ class WindowLayout:
     n_fixed: int = 0
     row_kind: np.ndarray | None = field(default=None, compare=False)
     row_foot: np.ndarray | None = field(default=None, compare=False)
+    row_normal: np.ndarray | None = field(default=None, repr=False, compare=False)
     step_foot: tuple[int, ...] = ()
     placed: np.ndarray | None = field(default=None, repr=False, compare=False)
     row_offsets: np.ndarray = field(default=None, repr=False, compare=False)  # type: ignore[assignment]

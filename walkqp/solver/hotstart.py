@@ -72,12 +72,21 @@ triangular Pzu, ``(Pzu^-1)[j:, j:] = (Pzu[j:, j:])^-1``.
 from __future__ import annotations
 
 import bisect
+from typing import Any
 
 import numpy as np
 
+from walkqp.mpc.freesteps import Foot, rotation
 from walkqp.mpc.gait import GeometryTable, geometry_table
 
-__all__ = ["GeometryTable", "feasible_point", "geometry_table", "guess_active_set"]
+__all__ = [
+    "GeometryTable",
+    "feasible_point",
+    "free_feasible_point",
+    "geometry_table",
+    "guess_active_set",
+    "guess_free_steps",
+]
 from walkqp.mpc.qp import WindowQP
 
 _TOL_T = 1e-9
@@ -333,3 +342,232 @@ def feasible_point(
     x0 = U.T.ravel()  # [U^x; U^y]
     kept.sort()
     return x0, np.asarray(kept, dtype=int)
+
+
+# ------------------------------------------------- free footsteps (Herdt et al. 2010)
+#
+# A free-footstep window (walkqp.mpc.freesteps) has ZMP rows (sample, polygon, edge),
+# the polygon being a foot (row_foot >= 0, fixed or variable) or the hull of two
+# placed feet (row_foot = -1), then kinematic rows (step, edge).  The sliding guess
+# (III-C) keys a ZMP row by its sample time, phase, foot and edge, and a kinematic row
+# by its step and edge: at a support change the first step variable becomes a placed
+# foot, so its kinematic rows leave and the others move up by one step (the key holds
+# the foot id, not the position in x).
+
+_ROW_ZMP, _ROW_STEP = 0, 1
+
+
+def _is_free(qp: WindowQP) -> bool:
+    return qp.layout.row_kind is not None
+
+
+def _mirrored(normal: np.ndarray, yaw_from: float, yaw_to: float) -> np.ndarray:
+    """A normal in the frame of yaw ``yaw_from``, mirrored left/right, in the frame ``yaw_to``."""
+    local = rotation(yaw_from).T @ normal
+    return rotation(yaw_to) @ np.array([local[0], -local[1]])
+
+
+def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> np.ndarray:
+    """The sliding guess (III-C) for a free-footstep window ``new`` from ``prev``'s working set.
+
+    Rules (constant sampling, the only scheme of free steps):
+
+    - o1: a ZMP row on a sample still in the window keeps its time, phase, foot and
+      edge; a row whose polygon changed (a double support whose landed foot was
+      placed: the foot's rectangle becomes the hull of both feet) is dropped;
+    - a lone row on the last sample follows the end of the preview when the last
+      polygon is the same and was seen before the last sample; otherwise (a polygon
+      that first appeared on the last sample, or a new polygon at the end) it keeps
+      its time, as o1;
+    - a kinematic row (step f, edge e) stays on (f, e) while f is a variable;
+    - o3 for steps: a step that appears at the end of the preview gets, mirrored
+      left/right, the kinematic edges of the previous window's last step and the ZMP
+      edge of that step's last sample, on the new last sample;
+    - a single support that appears at the end of the preview on a foot already in it
+      (after its double support) gets its outer side active on the last sample.
+    """
+    pl, nl = prev.layout, new.layout
+    plan = new.geometry
+    ws = np.asarray(working_set, dtype=np.intp)
+    N_prev, N_new = pl.n_samples, nl.n_samples
+    new_time = {round(float(t), 9): k for k, t in enumerate(nl.sample_times)}
+    zmp_key: dict[tuple, int] = {}
+    step_key: dict[tuple, int] = {}
+    for r in range(nl.row_kind.shape[0]):
+        if nl.row_kind[r] == _ROW_ZMP:
+            zmp_key[(int(nl.row_sample[r]), int(nl.row_foot[r]), int(nl.row_edge[r]))] = r
+        else:
+            step_key[(int(nl.row_foot[r]), int(nl.row_edge[r]))] = r
+    out: list[int] = []
+
+    def by_normal(candidates: list[int], normal: np.ndarray) -> None:
+        if candidates:
+            dots = nl.row_normal[candidates] @ normal
+            j = int(np.argmax(dots))
+            if dots[j] > 1.0 - 1e-6:
+                out.append(candidates[j])
+
+    def sample_rows(k: int) -> list[int]:
+        s = int(nl.row_offsets[k])
+        return list(range(s, s + int(nl.rows_per_sample[k])))
+
+    def same_polygon(kp: int, kn: int) -> bool:
+        return int(pl.sample_polygon[kp]) == int(nl.sample_polygon[kn]) and int(
+            pl.row_foot[pl.row_offsets[kp]]
+        ) == int(nl.row_foot[nl.row_offsets[kn]])
+
+    zmp_ws = ws[pl.row_kind[ws] == _ROW_ZMP]
+    at_last = int(np.sum(pl.row_sample[zmp_ws] == N_prev - 1))
+    last_poly_prev = int(pl.sample_polygon[N_prev - 1])
+    seen_before = bool(np.any(pl.sample_polygon[: N_prev - 1] == last_poly_prev))
+    new_steps = [f for f in nl.step_foot if f not in pl.step_foot]
+    for r in ws.tolist():
+        foot, edge = int(pl.row_foot[r]), int(pl.row_edge[r])
+        if pl.row_kind[r] == _ROW_STEP:
+            rn = step_key.get((foot, edge))
+            if rn is not None:
+                out.append(rn)
+            continue
+        k = int(pl.row_sample[r])
+        if k == N_prev - 1 and at_last == 1 and seen_before and same_polygon(k, N_new - 1):
+            rn = zmp_key.get((N_new - 1, foot, edge))  # follows the end of the window
+            if rn is not None:
+                out.append(rn)
+            continue
+        kn = new_time.get(round(float(pl.sample_times[k]), 9))
+        if kn is None or not same_polygon(k, kn):
+            continue
+        rn = zmp_key.get((kn, foot, edge))
+        if rn is not None:
+            out.append(rn)
+    last_foot = int(nl.row_foot[nl.row_offsets[N_new - 1]])
+
+    def lateral(foot: int, inner: bool) -> np.ndarray:
+        side = 1.0 if plan.side[foot] == "left" else -1.0
+        return rotation(plan.yaw(foot)) @ np.array([0.0, -side if inner else side])
+
+    if new_steps and pl.step_foot:
+        g = pl.step_foot[-1]
+        pressed = [
+            r
+            for r in zmp_ws.tolist()
+            if int(pl.row_sample[r]) == N_prev - 1 and int(pl.row_foot[r]) == g
+        ]
+        for f in new_steps:
+            rows_f = [r for (ff, _e), r in step_key.items() if ff == f]
+            yg, yf = plan.yaw(plan.prev_of[g]), plan.yaw(plan.prev_of[f])
+            for r in ws.tolist():
+                if pl.row_kind[r] == _ROW_STEP and int(pl.row_foot[r]) == g:
+                    by_normal(rows_f, _mirrored(pl.row_normal[r], yg, yf))
+        if pressed and last_foot in new_steps:
+            # the previous step turns its inner side to the new one, which is pressed
+            # on its inner side at its first sample
+            kn = new_time.get(round(float(pl.sample_times[N_prev - 1]), 9))
+            slid = {zmp_key.get((kn, g, int(pl.row_edge[r]))) for r in pressed}
+            out = [r for r in out if r not in slid]
+            if kn is not None and int(nl.row_foot[nl.row_offsets[kn]]) == g:
+                by_normal(sample_rows(kn), lateral(g, inner=True))
+            by_normal(sample_rows(N_new - 1), lateral(last_foot, inner=True))
+    # irregular (tuned on alpha = 10, beta = 2, as the paper's o3 companion): a single
+    # support at the end of the preview that has lasted as long as the double support
+    # before it is pressed on its outer side at the last sample
+    k0 = int(np.searchsorted(nl.sample_polygon, nl.sample_polygon[N_new - 1]))
+    if (
+        last_foot >= 0
+        and nl.sample_phase[N_new - 1] != "double"
+        and k0 > 0
+        and nl.sample_phase[k0 - 1] == "double"
+    ):
+        d0 = int(np.searchsorted(nl.sample_polygon, nl.sample_polygon[k0 - 1]))
+        if N_new - k0 == k0 - d0 and d0 > 0:
+            by_normal(sample_rows(N_new - 1), lateral(last_foot, inner=False))
+    return _rows(out)
+
+
+def free_feasible_point(
+    qp: WindowQP,
+    rows: np.ndarray,
+    prev: WindowQP | None = None,
+    prev_x: np.ndarray | None = None,
+    tol: float = 1e-9,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A feasible x0 = [U0^x, U0^y, F0^x, F0^y] of a free-footstep window (III-D extended).
+
+    The step plan F0 is the previous solution's footsteps (the same foot ids: the plan
+    shifted by the steps placed since), a new step at the centre of its reach polygon
+    from the foot it steps from; if that plan breaks a kinematic row (it cannot when
+    ``prev`` is the window before), every step goes to the centre of its reach polygon.
+    Each ZMP sample Z^f_k is at the centre of its polygon (its foot at F0, or the hull),
+    on the midpoint of a guessed edge, or on the vertex of two guessed adjacent edges,
+    and ``U0 = Pzu^-1 (Z^f - Pzs x_hat)`` per axis (eq. 14).  Returns x0 and the
+    guessed rows active at it (the others are dropped).
+    """
+    lay, d, plan = qp.layout, qp.precomputed, qp.geometry
+    N, m = lay.n_samples, lay.n_steps
+    placed = {int(r[0]): (np.array(r[1:3]), float(r[3])) for r in lay.placed}
+    old: dict[int, np.ndarray] = {}
+    if prev is not None and prev_x is not None and prev.layout.step_foot:
+        Np, mp = prev.layout.n_samples, prev.layout.n_steps
+        for j, f in enumerate(prev.layout.step_foot):
+            old[f] = np.array([prev_x[2 * Np + j], prev_x[2 * Np + mp + j]])
+
+    def plan_steps(use_old: bool) -> np.ndarray:
+        F = np.zeros((m, 2))
+        where = {f: pos for f, (pos, _) in placed.items()}
+        for j, f in enumerate(lay.step_foot):
+            if use_old and f in old:
+                F[j] = old[f]
+            else:
+                p = plan.prev_of[f]
+                yaw = placed[p][1] if p in placed else plan.yaw(p)
+                F[j] = where[p] + rotation(yaw) @ plan.reach[plan.side[f]].centre
+            where[f] = F[j]
+        return F
+
+    kin = np.flatnonzero(lay.row_kind == _ROW_STEP)
+    F = plan_steps(True)
+    xF = np.concatenate([F[:, 0], F[:, 1]])
+    if len(kin) and np.max(qp.G[kin, 2 * N :] @ xF - qp.h[kin]) > tol:
+        F = plan_steps(False)
+        xF = np.concatenate([F[:, 0], F[:, 1]])
+    var = {f: j for j, f in enumerate(lay.step_foot)}
+    by_sample: dict[int, list[int]] = {}
+    for r in rows:
+        if lay.row_kind[r] == _ROW_ZMP:
+            by_sample.setdefault(int(lay.row_sample[r]), []).append(int(r))
+    Zf = np.zeros((N, 2))
+    for k in range(N):
+        s, c = int(lay.row_offsets[k]), int(lay.rows_per_sample[k])
+        foot = int(lay.row_foot[s])
+        if foot >= 0:
+            yaw = placed[foot][1] if foot in placed else plan.yaw(foot)
+            R = rotation(yaw)
+            centre = placed[foot][0] if foot in placed else F[var[foot]]
+            verts = plan.foot.vertices @ R.T + centre
+        else:
+            ph = plan.timeline.phases[int(lay.sample_polygon[k])]
+            a, b = min(ph.feet), max(ph.feet)
+            verts = plan.hull(_as_foot(a, placed, plan), _as_foot(b, placed, plan)).vertices
+            centre = verts.mean(axis=0)
+        edges = sorted(int(lay.row_edge[r]) for r in by_sample.get(k, []))
+        if len(edges) >= 2 and edges[1] == edges[0] + 1:
+            Zf[k] = verts[edges[1]]
+        elif len(edges) >= 2 and edges[0] == 0 and edges[-1] == c - 1:
+            Zf[k] = verts[0]
+        elif edges:
+            e = edges[0]
+            Zf[k] = 0.5 * (verts[e] + verts[(e + 1) % c])
+        else:
+            Zf[k] = centre if foot >= 0 else verts.mean(axis=0)
+    U = d.Pzu_inv @ (Zf - d.pred.Pzs @ qp.state)  # eq. (14), both axes
+    x0 = np.concatenate([U[:, 0], U[:, 1], xF])
+    res = qp.G @ x0 - qp.h
+    rows = np.asarray(rows, dtype=np.intp)
+    kept = rows[np.abs(res[rows]) <= tol] if len(rows) else rows
+    return x0, np.sort(kept).astype(int)
+
+
+def _as_foot(i: int, placed: dict, plan: Any) -> Foot:
+    """A foot of a window's ``placed`` table as a :class:`walkqp.mpc.freesteps.Foot`."""
+    pos, yaw = placed[i]
+    return Foot(i, plan.side[i], float(pos[0]), float(pos[1]), yaw)
