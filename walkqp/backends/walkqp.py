@@ -230,10 +230,10 @@ class HomegrownAdapter:
     def solve(
         self, qp: WindowQP, previous: SolveOutcome | None, previous_qp: WindowQP | None
     ) -> SolveOutcome:
-        if self.variant == "floor":
-            return self._floor(qp)
         if qp.layout.row_kind is not None:
             return self._solve_free(qp, previous, previous_qp)
+        if self.variant == "floor":
+            return self._floor(qp)
         wall0 = time.perf_counter_ns()
         geo = qp.geometry
         oracle = self._oracle_set(qp) if self.variant == "oracle" else None
@@ -376,12 +376,35 @@ class HomegrownAdapter:
         guess with the step rows), the first subproblem and the primal method run
         on the dense G with the window's own H^-1, L and L^-1 (``qp.precomputed``),
         and the feasible point is :func:`walkqp.solver.hotstart.free_feasible_point`
-        (the previous step plan, the ZMP at the feet, eq. 14).  Timed as the other
+        (the previous step plan, the ZMP at the feet, eq. 14).
+        Timed as the other
         variants: the guess, the first subproblem and, when it is not optimal, the
-        feasible point and the rest of the method.
+        feasible point and the rest of the method.  ``floor``: the equality solve on
+        the true active set only.  The solution is refined once on its working set
+        (:func:`_refine`): the multipliers of these windows reach 1e4, so the
+        active rows must hold to ~1e-14 for the duality gap to meet 1e-9.
         """
         wall0 = time.perf_counter_ns()
-        oracle = self._oracle_set(qp) if self.variant == "oracle" else None
+        oracle = self._oracle_set(qp) if self.variant in ("oracle", "floor") else None
+        if self.variant == "floor":
+            t0 = time.perf_counter_ns()
+            sol = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, oracle, qp.precomputed.Hinv)
+            if sol is None:
+                t1 = time.perf_counter_ns()
+                return SolveOutcome.failure(
+                    "singular", "the reference active set has dependent rows",
+                    solve_s=(t1 - t0) * 1e-9, wall_s=(t1 - wall0) * 1e-9,
+                )  # fmt: skip
+            x, zw = _refine(qp, sol[0], oracle)
+            z = np.zeros(qp.n_ineq)
+            z[oracle] = sol[1] if zw is None else zw
+            t1 = time.perf_counter_ns()
+            return SolveOutcome(
+                x=x, y=None, z=z, status="optimal", found=True, solve_s=(t1 - t0) * 1e-9,
+                build_s=None, wall_s=(time.perf_counter_ns() - wall0) * 1e-9, iterations=1,
+                active_set_changes=0, n_active=int(len(oracle)),
+                working_set=np.asarray(oracle, dtype=int),
+            )  # fmt: skip
         prev_ws = prev_x = None
         if (
             self.variant == "guess"
@@ -417,6 +440,13 @@ class HomegrownAdapter:
             note = "fallback: the guessed initial point was infeasible, cold start"
             x0, kept = free_feasible_point(qp, np.zeros(0, dtype=np.intp))
             res = self._run(qp, x0, kept, G)
+        x, z = res.x, res.z
+        if res.status == "optimal" and z is not None:
+            ws = np.asarray(res.working_set, dtype=np.intp)
+            x, zw = _refine(qp, x, ws)
+            if zw is not None:
+                z = np.zeros(qp.n_ineq)
+                z[ws] = zw
         t1 = time.perf_counter_ns()
         if self.variant == "guess" and prev_ws is None:
             note = note or "no previous working set: cold start"
@@ -425,7 +455,7 @@ class HomegrownAdapter:
                 f"{len(rows) - len(kept)} guessed rows were not active at U0 and were dropped"
             )
         return SolveOutcome(
-            x=res.x, y=res.y, z=res.z, status=res.status, found=res.status == "optimal",
+            x=x, y=res.y, z=z, status=res.status, found=res.status == "optimal",
             solve_s=(t1 - t0) * 1e-9, build_s=None, wall_s=(time.perf_counter_ns() - wall0) * 1e-9,
             iterations=res.iterations, active_set_changes=res.added + res.removed,
             n_active=int(len(res.working_set)), working_set=np.asarray(res.working_set, dtype=int),
@@ -452,6 +482,27 @@ class HomegrownAdapter:
 
     def commit(self, qp: WindowQP, outcome: SolveOutcome) -> None:
         """Nothing to keep: the guess reads the previous outcome's working set."""
+
+
+def _refine(qp: WindowQP, x: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """One step of iterative refinement of (x, z) on the active ``rows`` (C x = d).
+
+    ``x + H^-1 C' (C H^-1 C')^-1 (d - C x)`` (the closest point, in the H norm, on
+    the active rows), then the multipliers of the rows that fit stationarity best,
+    ``z_W = argmin |P x + q + C' z_W|`` (least squares).  Returns x and z_W (None
+    when the rows are dependent: then x and the solver's z are kept).
+    """
+    if len(rows) == 0:
+        return x, np.zeros(0)
+    C = qp.G[rows]
+    r = qp.h[rows] - C @ x
+    HC = qp.precomputed.Hinv @ C.T
+    try:
+        x = x + HC @ np.linalg.solve(C @ HC, r)
+    except np.linalg.LinAlgError:
+        return x, None
+    zw = np.linalg.lstsq(C.T, -(qp.P @ x + qp.q), rcond=None)[0]
+    return x, zw
 
 
 def _start(code: int, x: np.ndarray) -> np.ndarray | None:
