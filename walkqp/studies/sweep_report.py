@@ -7,7 +7,10 @@ What is drawn depends on the axes:
   direction: the largest magnitude m such that the rollout completed for
   every swept magnitude <= m in that direction (0 when the smallest already
   fell), one curve per variant and value of the other axes (e.g. the gait
-  instant of the push);
+  instant of the push); with an axis ``mpc.footsteps`` (fixed plan against
+  automatic footstep placement) the panels are also split by it, side by
+  side, and a table states per direction the largest push recovered with
+  free footsteps against the fixed plan;
 - gains study (axes ``mpc.alpha`` and ``mpc.beta``): for ``walkqp``, the share
   of windows where the cold start's active-set changes equal the number of
   active constraints m^a (the paper's Fig. 4 statement), the guess hit rate
@@ -87,11 +90,18 @@ def recovery_boundary(
     return pd.DataFrame(rows)
 
 
+#: an axis whose values get their own panels of the push map (side by side)
+FOOTSTEPS = "mpc.footsteps"
+
+
 def fig_push_map(bound: pd.DataFrame, angle: str, others: Sequence[str], path: Path) -> Path:
-    """Polar push-recovery map: one panel per (backend, budget), a curve per variant/settings and other-axis value."""
-    panels = list(bound.groupby(["backend", "budget"], sort=True))
+    """Polar push-recovery map: one panel per (backend, budget[, footsteps]), a curve per
+    variant/settings and other-axis value."""
+    split = [k for k in others if k == FOOTSTEPS]
+    others = [k for k in others if k not in split]
+    panels = list(bound.groupby(["backend", "budget", *split], sort=True))
     n = len(panels)
-    cols = min(3, n)
+    cols = min(4 if split else 3, n)
     rows = math.ceil(n / cols)
     fig = Figure(figsize=(4.2 * cols, 4.2 * rows + 0.9))
     styles = ["-", "--", ":", "-."]
@@ -101,7 +111,8 @@ def fig_push_map(bound: pd.DataFrame, angle: str, others: Sequence[str], path: P
     )
     other_vals = list(dict.fromkeys(map(tuple, bound[list(others)].to_numpy()))) if others else [()]
     handles: dict[str, Any] = {}
-    for i, ((backend, budget), g) in enumerate(panels):
+    for i, (key, g) in enumerate(panels):
+        backend, budget = key[0], key[1]
         ax = fig.add_subplot(rows, cols, i + 1, projection="polar")
         variants = list(dict.fromkeys(g["variant"] + "/" + g["settings"]))
         for vi, v in enumerate(variants):
@@ -129,7 +140,8 @@ def fig_push_map(bound: pd.DataFrame, angle: str, others: Sequence[str], path: P
                 )
                 handles.setdefault(label, line)
         ax.set_rlim(0, rmax * 1.05 if rmax > 0 else 1.0)
-        ax.set_title(f"{backend}, budget {budget}", fontsize=9)
+        extra = f", {key[2]} footsteps" if split else ""
+        ax.set_title(f"{backend}, budget {budget}{extra}", fontsize=9)
         ax.tick_params(labelsize=7)
     fig.legend(
         list(handles.values()),
@@ -224,6 +236,45 @@ def fig_horizon(t: pd.DataFrame, path: Path) -> Path:
         fontsize=9,
     )
     return _save(fig, path)
+
+
+def footsteps_comparison(bound: pd.DataFrame, angle: str, others: Sequence[str]) -> list[str]:
+    """Report lines: per direction, the largest push recovered with free footsteps and with
+    the fixed plan (``mpc.footsteps`` axis), their difference, and where free steps help."""
+    rest = [k for k in others if k != FOOTSTEPS]
+    keys = ["backend", "variant", "settings", "budget", *rest, angle]
+    wide = bound.pivot_table(
+        index=keys, columns=FOOTSTEPS, values="largest_recovered", aggfunc="min"
+    ).reset_index()
+    if not {"fixed", "free"} <= set(wide.columns):
+        return []
+    wide["free_minus_fixed"] = wide["free"] - wide["fixed"]
+    better = wide[wide["free_minus_fixed"] > 0]
+    worse = wide[wide["free_minus_fixed"] < 0]
+    per_dir = (
+        wide.groupby(angle, sort=True)
+        .agg(
+            fixed=("fixed", "min"),
+            free=("free", "min"),
+            mean_gain=("free_minus_fixed", "mean"),
+        )
+        .reset_index()
+    )
+    return [
+        "## Free footsteps against the fixed plan",
+        "",
+        "Largest recovered push (m/s) per direction with automatic footstep placement (`free`) "
+        "and with the predefined plan (`fixed`), same directions, magnitudes and instants; "
+        f"`free_minus_fixed` > 0 where free footsteps recover more. Free steps recover more in "
+        f"{len(better)} of {len(wide)} (group, direction) pairs, less in {len(worse)}.",
+        "",
+        "Per direction (the worst group of each, and the mean gain over groups):",
+        "",
+        _md(per_dir),
+        "",
+        _md(wide),
+        "",
+    ]
 
 
 def _md(df: pd.DataFrame, floatfmt: str = ".3g") -> str:
@@ -342,6 +393,8 @@ def write_report(folder: Path, table: pd.DataFrame, spec: SweepSpec | None = Non
             _md(wide.reset_index()),
             "",
         ]
+        if FOOTSTEPS in others:
+            lines += footsteps_comparison(bound, angle, others)
     if "mpc.alpha" in axis_keys and "mpc.beta" in axis_keys:
         g = table[table["backend"] == "walkqp"]
         paths.append(fig_gains(g, folder / "gains.png"))
