@@ -71,7 +71,7 @@ checks it).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -257,12 +257,13 @@ class FreeStepPlan:
             np.vstack([pa.vertices, pb.vertices]), (a.position + b.position) / 2
         )
 
-    def support(self, phase: int, placed: Mapping[int, Foot]) -> tuple[int, int, int]:
+    def support(self, phase: int, placed: Collection[int]) -> tuple[int, int, int]:
         """(polygon foot, reference foot, other foot) of a sample in ``phase``.
 
         A single support: (f, f, -1).  A double support with both feet placed:
         (-1, landed foot, other) (its hull; the initial one's reference is the
         middle, returned as reference -1); otherwise (landed, landed, -1).
+        ``placed``: the ids of the feet on the ground.
         """
         ph = self.timeline.phases[phase]
         if ph.kind != "double":
@@ -279,6 +280,22 @@ class FreeStepPlan:
         if poly == -1:
             return self.hull(placed[other], placed[max(ph.feet)])
         return self.foot_polygon(placed[poly]) if poly in placed else None
+
+
+@dataclass(frozen=True)
+class WindowPattern:
+    """What a free-step window at a time t0 shares with every window at t0 with the same
+    feet on the ground: see :meth:`FreeStepBuilder.pattern`."""
+
+    sampling_id: int
+    data: SamplingData
+    free_data: FreeStepData
+    times: np.ndarray
+    phase: np.ndarray
+    supports: tuple[tuple[int, int, int], ...]
+    free: tuple[int, ...]
+    vref: np.ndarray
+    kinds: tuple[str, ...]
 
 
 class FreeStepBuilder:
@@ -305,6 +322,8 @@ class FreeStepBuilder:
         self._base: dict[int, SamplingData] = {}
         self._free: dict[tuple[int, bytes], FreeStepData] = {}
         self._hulls: dict[tuple, Polygon] = {}
+        self._rotated: dict[float, np.ndarray] = {}
+        self._patterns: dict[tuple, WindowPattern] = {}
 
     def data(self, sampling_id: int) -> SamplingData:
         d = self._base.get(sampling_id)
@@ -320,11 +339,19 @@ class FreeStepBuilder:
         return [(w * dt, None) for w in range(sc.settle_windows + sc.run.windows)]
 
     def precompute_all(self, windows: list[tuple[float, float | None]] | None = None) -> int:
-        """The sampling data of every window of the rollout (the Hessians come on first use:
-        their pattern depends on which feet are placed, known in the loop)."""
+        """Everything state-independent of every window of the rollout, before the loop.
+
+        The sampling data, and the window pattern with its Hessian (:meth:`pattern`):
+        which feet are on the ground at t depends on the timing only (a step is
+        placed at its touchdown, ``t_land <= t``), not on where they are.
+        """
         for t0, _ in self.window_times() if windows is None else windows:
-            self.data(self.scheme.sequence(t0)[0])
+            self.pattern(t0, self.landed(t0))
         return len(self._base)
+
+    def landed(self, t: float) -> frozenset[int]:
+        """Ids of the feet on the ground at window time t (touchdown at ``t_land <= t``)."""
+        return frozenset(f for f, tl in self.plan.t_land.items() if tl <= t + 1e-9)
 
     @property
     def n_precomputed(self) -> int:
@@ -340,8 +367,71 @@ class FreeStepBuilder:
         key = (a, b)
         h = self._hulls.get(key)
         if h is None:
+            if len(self._hulls) > 256:
+                self._hulls.clear()
             h = self._hulls[key] = self.plan.hull(a, b)
         return h
+
+    def _local(self, yaw: float) -> np.ndarray:
+        """The foot rectangle's unit normals rotated by ``yaw`` (edge j stays edge j)."""
+        a = self._rotated.get(yaw)
+        if a is None:
+            a = self._rotated[yaw] = self.plan.foot.normals @ rotation(yaw).T
+        return a
+
+    def pattern(self, t0: float, placed_ids: frozenset[int]) -> WindowPattern:
+        """The state- and position-independent part of the window at ``t0`` (cached).
+
+        Sampling sequence, sample times and phases, each sample's support (polygon
+        foot, reference foot, other foot: :meth:`FreeStepPlan.support`), the free
+        steps, U_f and the :class:`FreeStepData` of its Hessian.
+        """
+        key = (t0, placed_ids)
+        pat = self._patterns.get(key)
+        if pat is not None:
+            return pat
+        plan = self.plan
+        sid = self.scheme.sequence(t0)[0]
+        d = self.data(sid)
+        N = d.N
+        times = t0 + np.cumsum(d.intervals)
+        phase = np.asarray(plan.timeline.phase_index(times), dtype=int)
+        supports = tuple(plan.support(int(p), placed_ids) for p in phase)
+        free: list[int] = []
+        for poly, _ref, _o in supports:
+            if poly >= 0 and poly not in placed_ids and poly not in free:
+                free.append(poly)
+        var = {f: j for j, f in enumerate(free)}
+        select = np.zeros((N, len(free)))
+        for k, (_poly, rf, _other) in enumerate(supports):
+            if rf in var:
+                select[k, var[rf]] = 1.0
+        hkey = (sid, select.tobytes())
+        fd = self._free.get(hkey)
+        if fd is None:
+            fd = self._free[hkey] = free_data(
+                len(self._free), d, select, self.scenario.mpc.alpha, self.scenario.mpc.beta
+            )
+        ang = plan.yaw_rate * times
+        v = plan.velocity
+        vref = np.column_stack(
+            [np.cos(ang) * v[0] - np.sin(ang) * v[1], np.sin(ang) * v[0] + np.cos(ang) * v[1]]
+        )
+        pat = WindowPattern(
+            sampling_id=sid,
+            data=d,
+            free_data=fd,
+            times=times,
+            phase=phase,
+            supports=supports,
+            free=tuple(free),
+            vref=vref,
+            kinds=tuple(plan.timeline.phases[int(p)].kind for p in phase),
+        )
+        if len(self._patterns) >= 4096:
+            del self._patterns[next(iter(self._patterns))]
+        self._patterns[key] = pat
+        return pat
 
     def build(
         self,
@@ -363,76 +453,57 @@ class FreeStepBuilder:
         state = np.array(state, dtype=float)
         if state.shape != (3, 2):
             raise ValueError(f"state: shape {state.shape}, expected (3, 2)")
-        sid = self.scheme.sequence(t0)[0]
-        d = self.data(sid)
+        pat = self.pattern(t0, frozenset(placed))
+        d, fd = pat.data, pat.free_data
         pred, N = d.pred, d.N
-        times = t0 + np.cumsum(d.intervals)
-        phase = plan.timeline.phase_index(times)
-        supports = [plan.support(int(p), placed) for p in phase]
-        free: list[int] = []
-        for poly, _ref, _o in supports:
-            if poly >= 0 and poly not in placed and poly not in free:
-                free.append(poly)
+        free, phases = pat.free, plan.timeline.phases
         m = len(free)
         var = {f: j for j, f in enumerate(free)}
-        select = np.zeros((N, m))
-        ref = np.zeros((N, 2))
-        for k, (_poly, rf, _other) in enumerate(supports):
-            if rf in var:
-                select[k, var[rf]] = 1.0
-            elif rf >= 0:
-                ref[k] = placed[rf].position
-            else:  # the initial double support: the middle of the two feet
-                ph = plan.timeline.phases[int(phase[k])]
-                ref[k] = (placed[ph.feet[0]].position + placed[ph.feet[1]].position) / 2
-        key = (sid, select.tobytes())
-        fd = self._free.get(key)
-        if fd is None:
-            fd = self._free[key] = free_data(
-                len(self._free), d, select, self.scenario.mpc.alpha, self.scenario.mpc.beta
-            )
         n = 2 * N + 2 * m
-        Z0 = pred.Pzs @ state  # (N, 2)
-        # ZMP rows, sample by sample
-        G_rows: list[np.ndarray] = []
-        h_rows: list[np.ndarray] = []
-        per_sample = np.zeros(N, dtype=int)
-        row_sample, row_edge, row_polygon, row_foot, row_kind = [], [], [], [], []
-        normals: list[np.ndarray] = []
-        for k, (poly, _rf, other) in enumerate(supports):
+        ref = np.zeros((N, 2))
+        # per sample: normals, offsets (about the origin for placed polygons, about
+        # the foot centre for a free foot) and the free step of the polygon (-1)
+        A_l, b_l, v_l, poly_l = [], [], [], []
+        for k, (poly, rf, other) in enumerate(pat.supports):
+            if rf >= 0 and rf not in var:
+                ref[k] = placed[rf].position
+            elif rf < 0:  # the initial double support: the middle of the two feet
+                ph = phases[int(pat.phase[k])]
+                ref[k] = (placed[ph.feet[0]].position + placed[ph.feet[1]].position) / 2
             if poly == -1:
-                ph = plan.timeline.phases[int(phase[k])]
-                pg = self._hull(placed[other], placed[max(ph.feet)])
-                a, b = pg.normals, pg.offsets
+                pg = self._hull(placed[other], placed[max(phases[int(pat.phase[k])].feet)])
+                a, b, j = pg.normals, pg.offsets, -1
             elif poly in placed:
-                pg = plan.foot_polygon(placed[poly])
-                a, b = pg.normals, pg.offsets
+                f = placed[poly]
+                a = self._local(f.yaw)
+                a, b, j = a, plan.foot.offsets + a @ f.position, -1
             else:
-                R = rotation(plan.yaw(poly))
-                a, b = plan.foot.normals @ R.T, plan.foot.offsets
-            c = a.shape[0]
-            g = np.zeros((c, n))
-            g[:, :N] = a[:, :1] * pred.Pzu[k]
-            g[:, N : 2 * N] = a[:, 1:] * pred.Pzu[k]
-            if poly >= 0 and poly not in placed:
-                g[:, 2 * N + var[poly]] = -a[:, 0]
-                g[:, 2 * N + m + var[poly]] = -a[:, 1]
-            G_rows.append(g)
-            normals.append(a)
-            h_rows.append(b - a @ Z0[k])
-            per_sample[k] = c
-            row_sample += [k] * c
-            row_edge += list(range(c))
-            row_polygon += [int(phase[k])] * c
-            row_foot += [poly] * c
-            row_kind += [ROW_ZMP] * c
+                a, b, j = self._local(plan.yaw(poly)), plan.foot.offsets, var[poly]
+            A_l.append(a)
+            b_l.append(b)
+            v_l.append(j)
+            poly_l.append(poly)
+        per_sample = np.array([a.shape[0] for a in A_l], dtype=int)
+        row_sample = np.repeat(np.arange(N), per_sample)
+        normals = np.vstack(A_l)
+        m_z = row_sample.shape[0]
+        G_z = np.zeros((m_z, n))
+        G_z[:, :N] = normals[:, :1] * pred.Pzu[row_sample]
+        G_z[:, N : 2 * N] = normals[:, 1:] * pred.Pzu[row_sample]
+        row_var = np.repeat(np.array(v_l, dtype=int), per_sample)
+        fr = np.flatnonzero(row_var >= 0)
+        G_z[fr, 2 * N + row_var[fr]] = -normals[fr, 0]
+        G_z[fr, 2 * N + m + row_var[fr]] = -normals[fr, 1]
+        Z0 = pred.Pzs @ state  # (N, 2)
+        h_z = np.concatenate(b_l) - np.einsum("ij,ij->i", normals, Z0[row_sample])
+        offsets = np.concatenate(([0], np.cumsum(per_sample)[:-1]))
+        row_edge = np.arange(m_z) - offsets[row_sample]
         # kinematic rows, step by step
-        first_sample = {f: int(np.argmax(select[:, j])) for j, f in enumerate(free)}
+        k_rows, k_h, k_n, k_sample, k_foot, k_edge = [], [], [], [], [], []
         for j, f in enumerate(free):
             p = plan.prev_of[f]
             K = plan.reach[plan.side[f]]
-            Rp = rotation(placed[p].yaw if p in placed else plan.yaw(p))
-            a = K.normals @ Rp.T
+            a = K.normals @ rotation(placed[p].yaw if p in placed else plan.yaw(p)).T
             c = a.shape[0]
             g = np.zeros((c, n))
             g[:, 2 * N + j] = a[:, 0]
@@ -445,48 +516,47 @@ class FreeStepBuilder:
                 g[:, 2 * N + m + var[p]] -= a[:, 1]
             else:
                 raise ValueError(f"{name}: foot {f} steps from foot {p}, neither placed nor free")
-            G_rows.append(g)
-            normals.append(a)
-            h_rows.append(hk)
-            row_sample += [first_sample[f]] * c
-            row_edge += list(range(c))
-            row_polygon += [-1] * c
-            row_foot += [f] * c
-            row_kind += [ROW_STEP] * c
-        G = np.vstack(G_rows)
-        h = np.concatenate(h_rows)
+            k_rows.append(g)
+            k_h.append(hk)
+            k_n.append(a)
+            k_sample += [int(np.argmax(fd.select[:, j]))] * c
+            k_foot += [f] * c
+            k_edge += list(range(c))
+        G = np.vstack([G_z, *k_rows])
+        h = np.concatenate([h_z, *k_h])
         # gradient (module docstring)
-        vref = np.array([rotation(plan.yaw_rate * float(t)) @ plan.velocity for t in times])
         q = np.zeros(n)
-        a_, b_ = self.scenario.mpc.alpha, self.scenario.mpc.beta
-        for ax in range(2):
-            ev = pred.Pvs @ state[:, ax] - vref[:, ax]
-            ez = Z0[:, ax] - ref[:, ax]
-            q[ax * N : (ax + 1) * N] = a_ * pred.Pvu.T @ ev + b_ * pred.Pzu.T @ ez
-            q[2 * N + ax * m : 2 * N + (ax + 1) * m] = -b_ * select.T @ ez
-        kinds = tuple(plan.timeline.phases[int(p)].kind for p in phase)
-
-        def ints(v: list[int]) -> np.ndarray:
-            return np.asarray(v, dtype=int)
-
+        a_, b_ = fd.alpha, fd.beta
+        ev = pred.Pvs @ state - pat.vref
+        ez = Z0 - ref
+        qU = a_ * pred.Pvu.T @ ev + b_ * pred.Pzu.T @ ez  # (N, 2)
+        qF = -b_ * fd.select.T @ ez  # (m, 2)
+        q[:N], q[N : 2 * N] = qU[:, 0], qU[:, 1]
+        q[2 * N : 2 * N + m], q[2 * N + m :] = qF[:, 0], qF[:, 1]
+        n_k = len(k_sample)
         placed_arr = np.array(
             [[f.id, f.x, f.y, f.yaw] for f in sorted(placed.values(), key=lambda f: f.id)]
         )
         layout = WindowLayout(
             intervals=d.intervals,
-            sample_times=times,
+            sample_times=pat.times,
             rows_per_sample=per_sample,
-            row_sample=ints(row_sample),
-            row_edge=ints(row_edge),
-            row_polygon=ints(row_polygon),
-            sample_phase=kinds,
-            sample_polygon=np.asarray(phase, dtype=int),
+            row_sample=np.concatenate([row_sample, np.asarray(k_sample, dtype=int)]),
+            row_edge=np.concatenate([row_edge, np.asarray(k_edge, dtype=int)]),
+            row_polygon=np.concatenate([pat.phase[row_sample], -np.ones(n_k, dtype=int)]),
+            sample_phase=pat.kinds,
+            sample_polygon=pat.phase,
             n_fixed=0,
-            row_kind=ints(row_kind),
-            row_foot=ints(row_foot),
-            row_normal=np.vstack(normals),
+            row_kind=np.concatenate(
+                [np.full(m_z, ROW_ZMP, dtype=int), np.full(n_k, ROW_STEP, dtype=int)]
+            ),
+            row_foot=np.concatenate(
+                [np.repeat(np.array(poly_l, dtype=int), per_sample), np.asarray(k_foot, dtype=int)]
+            ),
+            row_normal=np.vstack([normals, *k_n]),
             step_foot=tuple(free),
             placed=placed_arr,
+            row_offsets=offsets.astype(int),
         )
         return WindowQP(
             P=fd.H,
