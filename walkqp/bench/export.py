@@ -72,7 +72,10 @@ def qp_table(ro: Rollout) -> pd.DataFrame:
 
 
 def footsteps_table(ro: Rollout) -> pd.DataFrame:
-    return pd.DataFrame(
+    """One row per foot of the timeline.  Free footsteps (``mpc.footsteps = "free"``) add
+    ``placed`` (landed during the run: x, y are where; else the nominal plan's), ``yaw``
+    and the first plan of the step (``planned_x``, ``planned_y``, ``planned_window``)."""
+    table = pd.DataFrame(
         [
             {
                 "index": f.index,
@@ -85,6 +88,13 @@ def footsteps_table(ro: Rollout) -> pd.DataFrame:
             for f in ro.timeline.feet
         ]
     )
+    if ro.footsteps:
+        steps = pd.DataFrame(ro.footsteps).rename(columns={"step": "index"})
+        steps["placed"] = ~steps["x"].isna()
+        cols = ["index", "placed", "yaw", "planned_x", "planned_y", "planned_window"]
+        table = table.merge(steps[cols], on="index", how="left")
+        table["placed"] = table["placed"].fillna(False).astype(bool)
+    return table
 
 
 def export_rollout(ro: Rollout, out: str | Path) -> list[Path]:
