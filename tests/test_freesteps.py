@@ -290,3 +290,34 @@ def test_other_backends_take_free_windows(reference):
 
     x = qpsolvers.solve_qp(**w.qp.problem(), solver="clarabel")
     assert x is not None and np.max(np.abs(x - ref.x)) < 1e-5
+
+
+def test_push_recovery_free_sweep_pairs_free_and_fixed():
+    from walkqp.studies.sweep import load_sweep
+
+    spec = load_sweep("push-recovery-free")
+    fixed = load_sweep("push-recovery")
+    axes = {a.key: a.values for a in spec.axes}
+    assert axes.pop("mpc.footsteps") == ("fixed", "free")
+    assert axes == {a.key: a.values for a in fixed.axes}  # same instants, directions, magnitudes
+    cells = spec.cells()
+    assert len(cells) == 2 * len(fixed.cells())
+    modes = {c.scenario.mpc.footsteps for c in cells}
+    assert modes == {"fixed", "free"}
+
+
+def test_sweep_report_states_free_against_fixed():
+    import pandas as pd
+
+    from walkqp.studies.sweep_report import footsteps_comparison
+
+    rows = []
+    for fs, r in (("fixed", [0.1, 0.2]), ("free", [0.3, 0.2])):
+        for ang, val in zip((0, 90), r, strict=True):
+            rows.append(
+                dict(backend="walkqp", variant="guess", settings="high_accuracy", budget="none",
+                     **{"mpc.footsteps": fs, "a": ang, "largest_recovered": val})
+            )  # fmt: skip
+    lines = footsteps_comparison(pd.DataFrame(rows), "a", ["mpc.footsteps"])
+    text = "\n".join(lines)
+    assert "recover more in 1 of 2" in text and "less in 0" in text
