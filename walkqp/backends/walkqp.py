@@ -501,7 +501,10 @@ def _refine(qp: WindowQP, x: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, 
         x = x + HC @ np.linalg.solve(C @ HC, r)
     except np.linalg.LinAlgError:
         return x, None
-    zw = np.linalg.lstsq(C.T, -(qp.P @ x + qp.q), rcond=None)[0]
+    try:  # the normal equations of the least squares: C C' z_W = -C (P x + q)
+        zw = np.linalg.solve(C @ C.T, -(C @ (qp.P @ x + qp.q)))
+    except np.linalg.LinAlgError:
+        return x, None
     return x, zw
 
 

@@ -361,6 +361,43 @@ def _is_free(qp: WindowQP) -> bool:
     return qp.layout.row_kind is not None
 
 
+class _FreeRows:
+    """Row lookups in a free-step layout: (sample, foot, edge) and (step, edge) -> row."""
+
+    def __init__(self, lay: Any) -> None:
+        self.lay = lay
+        self.N = lay.n_samples
+        m_z = int(lay.rows_per_sample.sum())
+        feet = lay.row_foot[m_z:]
+        self.steps: dict[int, tuple[int, int]] = {}
+        start = m_z
+        for f in lay.step_foot:
+            c = int(np.count_nonzero(feet == f))
+            self.steps[f] = (start, c)
+            start += c
+
+    def sample_at(self, t: float) -> int | None:
+        """The sample at time t, if the window has one."""
+        times = self.lay.sample_times
+        k = int(np.searchsorted(times, t - _TOL_T))
+        return k if k < self.N and abs(times.item(k) - t) < _TOL_T else None
+
+    def zmp(self, k: int | None, foot: int, edge: int) -> int | None:
+        lay = self.lay
+        if k is None or edge >= lay.rows_per_sample.item(k):
+            return None
+        s = lay.row_offsets.item(k)
+        return s + edge if lay.row_foot.item(s) == foot else None
+
+    def step(self, f: int, edge: int) -> int | None:
+        s = self.steps.get(f)
+        return None if s is None or edge >= s[1] else s[0] + edge
+
+    def step_rows(self, f: int) -> list[int]:
+        s = self.steps.get(f)
+        return [] if s is None else list(range(s[0], s[0] + s[1]))
+
+
 def _mirrored(normal: np.ndarray, yaw_from: float, yaw_to: float) -> np.ndarray:
     """A normal in the frame of yaw ``yaw_from``, mirrored left/right, in the frame ``yaw_to``."""
     local = rotation(yaw_from).T @ normal
@@ -390,14 +427,7 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
     plan = new.geometry
     ws = np.asarray(working_set, dtype=np.intp)
     N_prev, N_new = pl.n_samples, nl.n_samples
-    new_time = {round(float(t), 9): k for k, t in enumerate(nl.sample_times)}
-    zmp_key: dict[tuple, int] = {}
-    step_key: dict[tuple, int] = {}
-    for r in range(nl.row_kind.shape[0]):
-        if nl.row_kind[r] == _ROW_ZMP:
-            zmp_key[(int(nl.row_sample[r]), int(nl.row_foot[r]), int(nl.row_edge[r]))] = r
-        else:
-            step_key[(int(nl.row_foot[r]), int(nl.row_edge[r]))] = r
+    look = _FreeRows(nl)
     out: list[int] = []
 
     def by_normal(candidates: list[int], normal: np.ndarray) -> None:
@@ -424,20 +454,20 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
     for r in ws.tolist():
         foot, edge = int(pl.row_foot[r]), int(pl.row_edge[r])
         if pl.row_kind[r] == _ROW_STEP:
-            rn = step_key.get((foot, edge))
+            rn = look.step(foot, edge)
             if rn is not None:
                 out.append(rn)
             continue
         k = int(pl.row_sample[r])
         if k == N_prev - 1 and at_last == 1 and seen_before and same_polygon(k, N_new - 1):
-            rn = zmp_key.get((N_new - 1, foot, edge))  # follows the end of the window
+            rn = look.zmp(N_new - 1, foot, edge)  # follows the end of the window
             if rn is not None:
                 out.append(rn)
             continue
-        kn = new_time.get(round(float(pl.sample_times[k]), 9))
+        kn = look.sample_at(pl.sample_times.item(k))
         if kn is None or not same_polygon(k, kn):
             continue
-        rn = zmp_key.get((kn, foot, edge))
+        rn = look.zmp(kn, foot, edge)
         if rn is not None:
             out.append(rn)
     last_foot = int(nl.row_foot[nl.row_offsets[N_new - 1]])
@@ -454,7 +484,7 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
             if int(pl.row_sample[r]) == N_prev - 1 and int(pl.row_foot[r]) == g
         ]
         for f in new_steps:
-            rows_f = [r for (ff, _e), r in step_key.items() if ff == f]
+            rows_f = look.step_rows(f)
             yg, yf = plan.yaw(plan.prev_of[g]), plan.yaw(plan.prev_of[f])
             for r in ws.tolist():
                 if pl.row_kind[r] == _ROW_STEP and int(pl.row_foot[r]) == g:
@@ -462,8 +492,8 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
         if pressed and last_foot in new_steps:
             # the previous step turns its inner side to the new one, which is pressed
             # on its inner side at its first sample
-            kn = new_time.get(round(float(pl.sample_times[N_prev - 1]), 9))
-            slid = {zmp_key.get((kn, g, int(pl.row_edge[r]))) for r in pressed}
+            kn = look.sample_at(pl.sample_times.item(N_prev - 1))
+            slid = {look.zmp(kn, g, int(pl.row_edge[r])) for r in pressed}
             out = [r for r in out if r not in slid]
             if kn is not None and int(nl.row_foot[nl.row_offsets[kn]]) == g:
                 by_normal(sample_rows(kn), lateral(g, inner=True))
