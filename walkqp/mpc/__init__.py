@@ -12,7 +12,10 @@ module             what it holds
                    everything that depends only on the sampling precomputed
 ``ocp``            :class:`WindowOCP`: one window as stages (A_k, B_k, rows per
                    sample, weights, state), what every form of its QP assembles
-``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows
+``freesteps``      automatic footstep placement (Herdt et al. 2010): the windows
+                   whose next footsteps are variables, with reach polygons
+``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows,
+                   free steps placed at touchdown
 =================  ==========================================================
 
 Nothing here imports a solver adapter: a closed loop takes any
