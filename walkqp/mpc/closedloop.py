@@ -36,7 +36,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from walkqp.mpc.freesteps import Foot, FreeStepBuilder, planned_feet
-from walkqp.mpc.gait import Phase, Timeline, build_timeline
+from walkqp.mpc.gait import Phase, Polygon, Timeline, build_timeline
 from walkqp.mpc.model import step, transition, zmp
 from walkqp.mpc.qp import WindowQP
 from walkqp.mpc.sampling import SamplingError, SamplingScheme
@@ -196,7 +196,8 @@ class _Touchdown:
                     f, self.plan.side[f], float(xy[0]), float(xy[1]), self.plan.yaw(f)
                 )
 
-    def support(self, t: float):  # noqa: ANN201
+    def support(self, t: float) -> Polygon | None:
+        """The support polygon at instant t (of the placed feet)."""
         return self.plan.support_polygon(t, self.placed)
 
     def table(self) -> list[dict]:
