@@ -501,10 +501,9 @@ def _refine(qp: WindowQP, x: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, 
         x = x + HC @ np.linalg.solve(C @ HC, r)
     except np.linalg.LinAlgError:
         return x, None
-    try:  # the normal equations of the least squares: C C' z_W = -C (P x + q)
-        zw = np.linalg.solve(C @ C.T, -(C @ (qp.P @ x + qp.q)))
-    except np.linalg.LinAlgError:
-        return x, None
+    # least squares by QR/SVD, not the normal equations: the ZMP rows (norm ~1e-3 in U)
+    # and the step rows (norm 1) make C C' too ill-conditioned to square
+    zw = np.linalg.lstsq(C.T, -(qp.P @ x + qp.q), rcond=None)[0]
     return x, zw
 
 
