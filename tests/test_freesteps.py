@@ -193,10 +193,11 @@ def test_builtin_free_scenarios(sc):
     assert load_scenario("nominal").mpc.footsteps == "fixed"
 
 
-@pytest.fixture(scope="module")
-def reference(sc):
-    """The quadprog closed loop over two touchdowns (at 2.3 and 3.1 s)."""
-    return rollout(sc.replace_run(windows=90))
+@pytest.fixture(scope="module", params=["free-steps", "free-steps-perturbed"])
+def reference(request):
+    """The quadprog closed loop of a built-in free-step scenario, all its windows (the
+    perturbed one's push at window 132 included)."""
+    return rollout(load_scenario(request.param))
 
 
 def test_walkqp_reaches_the_reference_on_free_windows(reference):
@@ -213,7 +214,9 @@ def test_walkqp_reaches_the_reference_on_free_windows(reference):
     assert zero >= 0.95 * len(reference.windows)
 
 
-def test_closed_loop_walkqp_keeps_zmp_and_feet_feasible(sc):
+@pytest.mark.parametrize("name", ["free-steps", "free-steps-perturbed"])
+def test_closed_loop_walkqp_keeps_zmp_and_feet_feasible(name):
+    sc = load_scenario(name)
     ad = make_adapter("guess")
     last: dict = {}
 
@@ -222,14 +225,14 @@ def test_closed_loop_walkqp_keeps_zmp_and_feet_feasible(sc):
         last.update(out=out, qp=qp)
         return StepResult(out.x, out.status, out.working_set)
 
-    ro = rollout(sc.replace_run(windows=90), solve)
+    ro = rollout(sc, solve)
     assert ro.ok, ro.message
     assert max(zmp_violation(w.qp, w.x) for w in ro.windows) <= 1e-9
     assert max(step_violation(w.qp, w.x) for w in ro.windows) <= 1e-9
     # placed feet: each one in the reach polygon of the foot it stepped from
     plan = ro.builder.plan
     pos = {r["step"]: r for r in ro.footsteps if not np.isnan(r["x"])}
-    assert len(pos) >= 5  # two initial feet and the touchdowns at 1.5, 2.3 and 3.1 s
+    assert len(pos) >= 10  # two initial feet and a touchdown every 0.8 s from 1.5 s
     for f, r in pos.items():
         p = plan.prev_of.get(f)
         if p is None:
