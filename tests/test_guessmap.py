@@ -23,7 +23,9 @@ from walkqp.solver import compiled, guessmap
 from walkqp.solver.guessmap import guess_rows, pair_map, prepare_builder, prepare_pairs
 from walkqp.solver.hotstart import guess_active_set
 
-SCENARIOS = builtin_scenarios()
+# the pair maps serve predefined plans; free-footstep windows (mpc.footsteps = "free") have
+# their own guess (walkqp.solver.hotstart.guess_free_steps, tests/test_freesteps.py)
+SCENARIOS = [n for n in builtin_scenarios() if load_scenario(n).mpc.footsteps == "fixed"]
 
 
 def _pairs(ro):
