@@ -72,8 +72,12 @@ def qp_table(ro: Rollout) -> pd.DataFrame:
 
 
 def footsteps_table(ro: Rollout) -> pd.DataFrame:
-    """One row per foot of the plan: index, side, centre x, y, time span, yaw (radians)."""
-    return pd.DataFrame(
+    """One row per foot of the timeline: index, side, centre x, y, time span, yaw (radians).
+
+    Free footsteps (``mpc.footsteps = "free"``) add ``placed`` (landed during the run:
+    x, y and yaw are where; else the nominal plan's) and the first plan of the step
+    (``planned_x``, ``planned_y``, ``planned_window``)."""
+    table = pd.DataFrame(
         [
             {
                 "index": f.index,
@@ -87,6 +91,13 @@ def footsteps_table(ro: Rollout) -> pd.DataFrame:
             for f in ro.timeline.feet
         ]
     )
+    if ro.footsteps:
+        steps = pd.DataFrame(ro.footsteps).rename(columns={"step": "index"})
+        steps["placed"] = ~steps["x"].isna()
+        cols = ["index", "placed", "planned_x", "planned_y", "planned_window"]  # yaw: the timeline's
+        table = table.merge(steps[cols], on="index", how="left")
+        table["placed"] = table["placed"].fillna(False).astype(bool)
+    return table
 
 
 def export_rollout(ro: Rollout, out: str | Path) -> list[Path]:

@@ -16,7 +16,10 @@ module             what it holds
 ``partial``        partial condensing in blocks of M stages
 ``assembly``       what a form fills in: shared matrices, the state's affine part
 ``forms``          formulation names, :class:`FormedQP`, :class:`FormBuilder`
-``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows
+``freesteps``      automatic footstep placement (Herdt et al. 2010): the windows
+                   whose next footsteps are variables, with reach polygons
+``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows,
+                   free steps placed at touchdown
 =================  ==========================================================
 
 Nothing here imports a solver adapter: a closed loop takes any
