@@ -94,7 +94,13 @@ def footsteps_table(ro: Rollout) -> pd.DataFrame:
     if ro.footsteps:
         steps = pd.DataFrame(ro.footsteps).rename(columns={"step": "index"})
         steps["placed"] = ~steps["x"].isna()
-        cols = ["index", "placed", "planned_x", "planned_y", "planned_window"]  # yaw: the timeline's
+        cols = [
+            "index",
+            "placed",
+            "planned_x",
+            "planned_y",
+            "planned_window",
+        ]  # yaw: the timeline's
         table = table.merge(steps[cols], on="index", how="left")
         table["placed"] = table["placed"].fillna(False).astype(bool)
     return table
