@@ -9,7 +9,8 @@ from walkqp import backends as B
 from walkqp.backends import hpipm_c
 from walkqp.backends.budget import Budget, budget_ignored, honours
 from walkqp.bench.metrics import evaluate
-from walkqp.mpc.scenario import builtin_scenarios
+from walkqp.bench.plan import Combination, for_scenario
+from walkqp.mpc.scenario import builtin_scenarios, load_scenario
 
 AVAILABLE = ("hpipm", "cold") in B.available()
 needs_hpipm = pytest.mark.skipif(not AVAILABLE, reason="libhpipm.so (casadi wheel) not loadable")
@@ -63,8 +64,34 @@ def chain(adapter, windows, repeats: int = 2):
     return outs
 
 
+#: the built-in scenarios on a predefined plan: a free-footstep window has no stage form
+FIXED_PLAN = [s for s in builtin_scenarios() if load_scenario(s).mpc.footsteps == "fixed"]
+
+
+def test_free_step_scenarios_leave_out_every_stage_form_with_a_note():
+    sc = load_scenario("free-steps")
+    combos = [
+        Combination("hpipm", "cold", "high_accuracy", formulation="sparse"),
+        Combination("piqp", "cold", "high_accuracy", formulation="partial:5"),
+        Combination("quadprog", "hot", "high_accuracy"),
+        Combination("walkqp", "guess", "high_accuracy"),
+    ]
+    keep, notes = for_scenario(combos, sc)
+    assert [c.backend for c in keep] == ["quadprog", "walkqp"]
+    assert len(notes) == 2 and all("condensed form only" in n for n in notes)
+    # a predefined plan keeps them all
+    assert for_scenario(combos, load_scenario("nominal")) == (combos, [])
+
+
 @needs_hpipm
-@pytest.mark.parametrize("scenario", builtin_scenarios())
+def test_a_free_step_window_is_a_failed_outcome_that_says_why(rollouts):
+    w = rollouts("free-steps").windows[10]
+    out = hp("cold").solve(w.qp, None, None)
+    assert not out.found and out.reason
+
+
+@needs_hpipm
+@pytest.mark.parametrize("scenario", FIXED_PLAN)
 def test_agrees_with_the_reference_on_every_builtin_scenario(scenario, rollouts):
     ro = rollouts(scenario)
     cold = hp("cold")

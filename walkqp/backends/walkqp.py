@@ -65,6 +65,7 @@ from walkqp.solver import (
     solve_equality,
     structured,
 )
+from walkqp.solver.dependence import DEP_TOL
 from walkqp.solver.hotstart import (
     feasible_point,
     free_feasible_point,
@@ -106,6 +107,8 @@ class HomegrownAdapter:
         self.options = opts
         self._feas_tol = float(opts.get("feas_tol", 1e-9))
         self._dual_tol = float(opts.get("dual_tol", 1e-10))
+        # the relative distance under which a working row is dependent (walkqp.solver.dependence)
+        self._dep_tol = float(opts.get("dep_tol", DEP_TOL))
         self._oracle: dict[int, np.ndarray] = {}
         #: the compiled first subproblem (:mod:`walkqp.solver.compiled`) on structured windows
         self.compiled = bool(opts.pop("compiled", True)) and self.structured
@@ -146,7 +149,7 @@ class HomegrownAdapter:
         negative); with ``check=False`` the bare equality solve (None if singular)."""
         code, x, lam, z, obj = compiled.first_subproblem(
             qp.q, qp.h, qp.b, self._n_fixed(qp), qp.structure, qp.precomputed, rows,
-            feas_tol=self._feas_tol, dual_tol=self._dual_tol, check=check,
+            feas_tol=self._feas_tol, dual_tol=self._dual_tol, dep_tol=self._dep_tol, check=check,
         )  # fmt: skip
         return self._optimal(qp, code, x, lam, z, obj, rows), _start(code, x)
 
@@ -203,7 +206,9 @@ class HomegrownAdapter:
             res = self._first(qp, act, check=False)[0]
             sol = None if res is None else (res.x, None, None)
         else:
-            sol = solve_equality(qp.q, self._constraints(qp), qp.h, qp.A, qp.b, act, Hinv)
+            sol = solve_equality(
+                qp.q, self._constraints(qp), qp.h, qp.A, qp.b, act, Hinv, self._dep_tol
+            )
         if sol is None:
             t1 = time.perf_counter_ns()
             return SolveOutcome.failure(
@@ -277,7 +282,7 @@ class HomegrownAdapter:
                 # the guess and its first subproblem in one compiled call
                 code, x, lam, z, obj, rows = compiled.guess_first(
                     prev_ws, pm.kernel, qp.q, qp.h, qp.b, n_fixed, qp.structure, qp.precomputed,
-                    feas_tol=self._feas_tol, dual_tol=self._dual_tol, scratch=scratch,
+                    feas_tol=self._feas_tol, dual_tol=self._dual_tol, dep_tol=self._dep_tol, scratch=scratch,
                 )  # fmt: skip
                 if code == compiled.OUT_OF_RANGE:
                     rows = guess_active_set(previous_qp, prev_ws, qp, geo)  # raises, as it says
@@ -308,7 +313,7 @@ class HomegrownAdapter:
             G = self._constraints(qp)
             res, start = first_iteration(
                 qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=_hess_inv(qp),
-                feas_tol=self._feas_tol, dual_tol=self._dual_tol,
+                feas_tol=self._feas_tol, dual_tol=self._dual_tol, dep_tol=self._dep_tol,
             )  # fmt: skip
         if res is None:
             # U0 on the guess: x_W when it is feasible with every guessed row active
@@ -388,7 +393,9 @@ class HomegrownAdapter:
         oracle = self._oracle_set(qp) if self.variant in ("oracle", "floor") else None
         if self.variant == "floor":
             t0 = time.perf_counter_ns()
-            sol = solve_equality(qp.q, qp.G, qp.h, qp.A, qp.b, oracle, qp.precomputed.Hinv)
+            sol = solve_equality(
+                qp.q, qp.G, qp.h, qp.A, qp.b, oracle, qp.precomputed.Hinv, self._dep_tol
+            )
             if sol is None:
                 t1 = time.perf_counter_ns()
                 return SolveOutcome.failure(
@@ -426,7 +433,7 @@ class HomegrownAdapter:
         G = qp.G
         res, start = first_iteration(
             qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=Hinv,
-            feas_tol=self._feas_tol, dual_tol=self._dual_tol,
+            feas_tol=self._feas_tol, dual_tol=self._dual_tol, dep_tol=self._dep_tol,
         )  # fmt: skip
         kept = rows
         if res is None:

@@ -7,9 +7,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from walkqp import backends
-from walkqp.backends.formulations import why_not
+from walkqp.backends.formulations import mode, why_not
 from walkqp.bench.solversets import SolverSet, SolverSetError
 from walkqp.mpc.forms import CONDENSED
+from walkqp.mpc.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -133,3 +134,30 @@ def expand(solver_set: SolverSet, settings: Iterable[str]) -> tuple[list[Combina
                             seen.add(c.key)
                             combos.append(c)
     return combos, list(dict.fromkeys(notes))
+
+
+def for_scenario(
+    combos: Sequence[Combination], scenario: Scenario
+) -> tuple[list[Combination], list[str]]:
+    """The combinations that can run on ``scenario``'s windows, and a note per dropped one.
+
+    A free-footstep window (``mpc.footsteps = "free"``, :mod:`walkqp.mpc.freesteps`)
+    has its step positions as variables beside the jerks: it exists in the condensed
+    form only (the stage description :func:`walkqp.mpc.ocp.describe` is of a
+    predefined plan).  So on such a scenario every combination on another form, and
+    every backend that assembles its own stage form (HPIPM), is left out with a note
+    instead of failing each of its windows.
+    """
+    if scenario.mpc.footsteps != "free":
+        return list(combos), []
+    keep: list[Combination] = []
+    notes: list[str] = []
+    for c in combos:
+        if c.formulation != CONDENSED or mode(c.backend, c.variant) == "own":
+            notes.append(
+                f"{scenario.name}: skipped {c.label}, {c.settings}: free-footstep windows "
+                "exist in the condensed form only"
+            )
+        else:
+            keep.append(c)
+    return keep, list(dict.fromkeys(notes))

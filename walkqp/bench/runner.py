@@ -18,7 +18,7 @@ from walkqp.bench.export import footsteps_table, windows_table
 from walkqp.bench.files import OutputWriteError, write_csv, write_text
 from walkqp.bench.journal import Journal
 from walkqp.bench.metrics import TOLERANCES
-from walkqp.bench.plan import RunConfig, expand
+from walkqp.bench.plan import RunConfig, expand, for_scenario
 from walkqp.bench.reasons import failure_notes
 from walkqp.bench.replay import replay
 from walkqp.bench.rollouts import closed_loop
@@ -61,7 +61,8 @@ def run_scenario(
     importing it.
     """
     combos, skip_notes = expand(solver_set, cfg.settings)
-    messages = list(notes or []) + skip_notes
+    combos, form_notes = for_scenario(combos, sc)
+    messages = list(notes or []) + skip_notes + form_notes
     folder = out / sc.name
     try:
         folder.mkdir(parents=True, exist_ok=True)
