@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 # were far below the harness clock (the timings cannot be trusted), 2 / 3 bad input /
 # a write failure: every non-zero status stops make.
 #
-# The full run: the five paper scenarios with the plain command's defaults (walkqp-bench
+# The full run: the five paper scenarios, turning and free-steps (issue 21) with the plain command's defaults (walkqp-bench
 # --help), except the time limit: every solve limited to 20 ms (the control period of the
 # constant and variable schemes: a slower solve is of no use to this controller; backends
 # with a time limit of their own stop there), fast sampling included, as in the committed
@@ -34,7 +34,7 @@ $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 # These are the defaults, --jobs one per available core (2 here).
 # The wall time of the committed run is in results/README.md.
 bench: $(STAMP)
-	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --solvers default --time-limit 0.02 --out results
+	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --scenario turning --scenario free-steps --solvers default --time-limit 0.02 --out results
 
 quick: $(STAMP)
 	$(BIN)/walkqp-bench --scenario all --quick --solvers quick --out results-quick
