@@ -421,3 +421,26 @@ def test_a_push_too_strong_for_the_turn_is_detected_as_a_fall_from_the_rotated_p
     poly = ro.timeline.phase_at(t).polygon
     assert abs(poly.heading) > 0.1  # a turned support
     assert 132 < len(ro.windows) < sc.run.windows
+
+
+def test_the_walk_figure_draws_the_first_plan_of_each_free_step():
+    """A free-step footsteps table gives each step's first plan; a fixed plan has none."""
+    import pandas as pd
+
+    from walkqp.report.scenario import first_plans
+
+    table = pd.DataFrame(
+        {
+            "index": [0, 1, 2],
+            "side": ["right", "left", "left"],
+            "x": [0.0, 0.0, 0.19],
+            "y": [-0.1, 0.1, 0.1],
+            "yaw": [0.0, 0.0, 0.0],
+            "planned_x": [None, None, 0.12],
+            "planned_y": [None, None, 0.1],
+        }
+    )
+    plans = first_plans(table)
+    assert plans is not None and plans["index"].tolist() == [2]
+    assert plans[["x", "y"]].to_numpy().tolist() == [[0.12, 0.1]]
+    assert first_plans(table.drop(columns=["planned_x", "planned_y"])) is None

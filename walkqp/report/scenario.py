@@ -26,6 +26,23 @@ from walkqp.report.tables import (
 )
 
 
+def first_plans(footsteps: pd.DataFrame) -> pd.DataFrame | None:
+    """The first plan of each free footstep (``planned_x``, ``planned_y`` of ``footsteps.csv``).
+
+    A free-footstep rollout's footsteps table (:func:`walkqp.bench.export.footsteps_table`)
+    gives each step where it landed (``x``, ``y``) and where the first window that saw it
+    free planned it; the figure draws those plans as outlines beside the placed feet.
+    None for a predefined plan (no such columns, or none filled).
+    """
+    if "planned_x" not in footsteps or "planned_y" not in footsteps:
+        return None
+    plans = footsteps.dropna(subset=["planned_x", "planned_y"])
+    if plans.empty:
+        return None
+    out = plans.assign(x=plans["planned_x"].astype(float), y=plans["planned_y"].astype(float))
+    return out.drop(columns=["planned_x", "planned_y"]).reset_index(drop=True)
+
+
 def _active_points(reference: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     ws, rs = [], []
     for w, a in zip(reference["window"], reference["active"], strict=True):
@@ -319,11 +336,12 @@ def _scenario_report(
             for k, d in (("foot_length", 0.2172), ("foot_width", 0.138), ("margin", 0.0))
         )
         size_note = "" if robot else " (scenario.toml unusable: HRP-2 default foot size)"
-        # free footsteps: the plan the controller was given, drawn as outlines (optional file)
+        # free footsteps: the plan the controller was given, drawn as outlines (an optional
+        # planned_footsteps.csv, else the first plan of each free step in footsteps.csv)
         planned, _why = (
             read_table(folder / "planned_footsteps.csv", ("index", "side", "x", "y"))
             if (folder / "planned_footsteps.csv").is_file()
-            else (None, "")
+            else (first_plans(st.footsteps), "")
         )
         plan_note = ", planned footsteps dotted" if planned is not None else ""
         doc.figure(
