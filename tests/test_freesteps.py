@@ -324,3 +324,22 @@ def test_sweep_report_states_free_against_fixed():
     lines = footsteps_comparison(pd.DataFrame(rows), "a", ["mpc.footsteps"])
     text = "\n".join(lines)
     assert "recover more in 1 of 2" in text and "less in 0" in text
+
+
+@pytest.mark.parametrize("variant", ["cold", "hot"])
+def test_highs_hot_starts_free_windows_from_the_extended_feasible_point(reference, variant):
+    """HiGHS hot starts QUASS from the paper's point (III-D), extended to the step variables
+    on a free-footstep window (its eq. 14 point needs a predefined plan: every window
+    crashed with an AttributeError before)."""
+    from walkqp.backends import make_adapter
+
+    adapter = make_adapter("highs", variant, "high_accuracy", None, {})
+    adapter.reset()
+    prev, prev_qp = None, None
+    for w in reference.windows[100:106]:
+        out = adapter.solve(w.qp, prev, prev_qp)
+        assert out.found, out.reason
+        ref = quadprog_solver(w.qp)
+        assert np.max(np.abs(out.x - ref.x)) < 1e-6
+        adapter.commit(w.qp, out)
+        prev, prev_qp = out, w.qp

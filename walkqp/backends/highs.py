@@ -128,6 +128,19 @@ def _complement_columns(MW: np.ndarray) -> np.ndarray:
     return out
 
 
+def _point14(
+    qp: WindowQP, rows: np.ndarray, previous_qp: WindowQP | None, prev_x: np.ndarray | None
+) -> np.ndarray:
+    """The paper's feasible point (III-D) on ``rows``: eq. (14) on a predefined plan; on a
+    free-footstep window (``layout.n_steps > 0``) its extension to the step variables
+    (:func:`walkqp.solver.hotstart.free_feasible_point`: the previous plan, shifted)."""
+    from walkqp.solver.hotstart import feasible_point, free_feasible_point
+
+    if qp.layout.n_steps:
+        return free_feasible_point(qp, rows, previous_qp, prev_x)[0]
+    return feasible_point(qp, rows, qp.geometry)[0]
+
+
 class HighsHotAdapter(BaseAdapter):
     """Persistent ``highspy.Highs``: rows replaced per window, QUASS hot start."""
 
@@ -196,9 +209,7 @@ class HighsHotAdapter(BaseAdapter):
         if previous is None or not previous.found or previous_qp is None:
             if self._no_previous != "eq14" or qp.geometry is None or qp.precomputed is None:
                 return None
-            from walkqp.solver.hotstart import feasible_point
-
-            x0, _kept = feasible_point(qp, np.zeros(0, dtype=int), qp.geometry)
+            x0 = _point14(qp, np.zeros(0, dtype=int), None, None)
             if m and float(np.max(qp.G @ x0 - qp.h)) > FEAS_TOL:
                 return None
             rows = np.arange(m, m + meq)
@@ -217,9 +228,7 @@ class HighsHotAdapter(BaseAdapter):
         if x0 is None:
             if qp.geometry is None or qp.precomputed is None:
                 return None
-            from walkqp.solver.hotstart import feasible_point
-
-            x0, _kept = feasible_point(qp, np.flatnonzero(shifted), qp.geometry)
+            x0 = _point14(qp, np.flatnonzero(shifted), previous_qp, previous.x)
             kind = "eq14"
             viol = qp.G @ x0 - qp.h
             if m and float(np.max(viol)) > FEAS_TOL:
