@@ -304,7 +304,11 @@ def test_push_recovery_free_sweep_pairs_free_and_fixed():
     assert axes.pop("mpc.footsteps") == ("fixed", "free")
     assert axes == {a.key: a.values for a in fixed.axes}  # same instants, directions, magnitudes
     cells = spec.cells()
-    assert len(cells) == 2 * len(fixed.cells())
+    # every push of push-recovery once per footstep model, under one budget (no limit): the
+    # sweep compares footstep models with one exact controller, not solvers or budgets
+    assert [b.kind for b in spec.budgets] == ["none"]
+    per_budget = len(fixed.cells()) // len(fixed.budgets)
+    assert len(cells) == 2 * per_budget
     modes = {c.scenario.mpc.footsteps for c in cells}
     assert modes == {"fixed", "free"}
 
