@@ -4,11 +4,13 @@
 module             what it holds
 =================  ==========================================================
 ``plan``           the combinations of a solver set, the run's options
+``defaults``       the plain command's defaults (time limit = control period, ...)
 ``solving``        calling an adapter: repeats, in process or isolated
 ``replay``         the reference windows fed in order to every combination
 ``rollouts``       closed loop per backend: each drives its own rollout
 ``budgeted``       what the controller applies when a budget ends, and its cost
 ``rows``           one row per solve, the summary per combination
+``reasons``        the rule and the reason of every failed row, notes by rule
 ``journal``        the incremental, resumable journal of rows
 ``runner``         :func:`run_scenario`: one scenario, every combination, its tables
 ``environment``    the machine a run ran on, one-thread BLAS

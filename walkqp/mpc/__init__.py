@@ -6,6 +6,7 @@ module             what it holds
 ``scenario``       a walking scenario (TOML), validated key by key
 ``model``          the 3D LIP with piecewise-constant jerk (eq. 3-4), predictions (7-8)
 ``gait``           the footstep plan and support polygons as rows (eq. 5)
+``plan``           footstep plans from a path: straight, arcs, segments (feet with a yaw)
 ``sampling``       constant, variable (III-E.2) and fast (III-E.1) sampling schemes
 ``qp``             :class:`WindowQP`, one window's QP (9)-(12) and its layout
 ``window``         :class:`WindowBuilder`: the window QP from the state, with

@@ -7,6 +7,8 @@ module             what it holds
 ``markdown``       formats, tables and headers of the Markdown reports
 ``claims``         the paper's claims and the project's targets against this run
 ``scenario``       ``<scenario>/report.md``: the solver comparison
+``forms``          the fastest entry per formulation of the window QP
+``headline``       the closing lines: fastest backend per profile, walkqp's ratio
 ``paper``          ``paper/report.md`` and the paper's Figs. 1-4
 ``index``          :func:`write_report` and ``README.md``, the index of a run
 ``verify``         the results checker CI runs (``python -m walkqp.report.verify``)

@@ -11,6 +11,7 @@ module            what it holds
 ``result``        :class:`ActiveSetResult` and the status values
 ``frontend``      :func:`solve_qp`, the qpsolvers-style entry point
 ``kkt``           KKT residuals
+``dependence``    the one rule (explicit tolerance) deciding that a working row is dependent
 ``sampled``       :class:`SampledRows`, G = E (I_2 (x) Pzu) without the dense G
 ``compiled``      the first subproblem on W in the walking structure (numba)
 ``structured``    the whole method in that structure, compiled (same rules, iterates)
