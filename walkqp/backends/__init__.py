@@ -24,6 +24,8 @@ module            what it holds
                   (backend, variant) takes
 ``osqp_formed``   OSQP and PIQP hot on the sparse and partially condensed forms
 ``piqp_formed``   (a row space of slots per sample, one setup per sequence)
+``hpipm``         HPIPM (acados' QP solver) on the window's stages, sparse or its
+``hpipm_c``       own partial condensing; its C API through ctypes (casadi wheel)
 ``walkqp``        the home-grown primal active-set solver with the paper's hot start
 ``registry``      (backend, variant) -> factory; :func:`make_adapter`
 ``isolation``     every adapter but the home-grown one in a worker process
