@@ -296,16 +296,8 @@ class FormBuilder:
         """
         if self.kind == CONDENSED:
             return from_condensed(self.builder.rebuild(qp))
-        lay = qp.layout
-        t0 = float(lay.sample_times[0] - lay.intervals[0])
-        n = lay.n_fixed
-        f = None
-        if n and qp.b is not None:
-            t_now: float | None = qp.t
-            f = np.array(qp.b[: 2 * n], dtype=float)
-        else:
-            n = 0
-            t_now = qp.t if self.builder.scheme.substeps > 1 else None
+        t0, t_now, f = self.builder.grid(qp)
+        n = 0 if f is None else f.shape[0] // 2
         return self._assemble(t0, t_now, n, qp.state, qp.index, float(qp.t), f, qp.name, qp)
 
     def _assemble(

@@ -423,23 +423,29 @@ class WindowBuilder:
         window as ``build(t0, qp.state, index=qp.index, t_now=..., fixed=...,
         name=qp.name)``.
         """
-        lay = qp.layout
-        t0 = float(lay.sample_times[0] - lay.intervals[0])
-        n = lay.n_fixed
-        b = None
-        if n and qp.b is not None:
-            t_now: float | None = qp.t
-            b = np.array(qp.b[: 2 * n], dtype=float)
-        else:
-            # as the rollout calls it: fast sampling always passes t_now (= t0 at a
-            # regular instant), the others never
-            t_now = qp.t if self.scheme.substeps > 1 else None
+        t0, t_now, b = self.grid(qp)
         f = self._frames.get((t0, t_now))
         if f is None:
             f = self.frame(t0, t_now)
         t = float(t_now if t_now is not None else t0)
         lazy = self.lazy_G if lazy_G is None else lazy_G
         return self._assemble(f, qp.state, qp.index, t, b, qp.name, lazy)
+
+    def grid(self, qp: WindowQP) -> tuple[float, float | None, np.ndarray | None]:
+        """``(t0, t_now, b)`` of a built window, as :meth:`build` was called for it.
+
+        The grid start is ``t0 = t_1 - T_1`` of the layout; a window with fixed
+        jerks (``fast``, eq. 16c) gives back ``t_now = qp.t`` and the right-hand
+        side ``b = [u^x_0..; u^y_0..]`` of its equality rows (a copy); otherwise
+        ``t_now`` is ``qp.t`` under fast sampling (``t0`` at a regular instant)
+        and None under the others, as the rollout calls :meth:`build`.
+        """
+        lay = qp.layout
+        t0 = float(lay.sample_times[0] - lay.intervals[0])
+        n = lay.n_fixed
+        if n and qp.b is not None:
+            return t0, qp.t, np.array(qp.b[: 2 * n], dtype=float)
+        return t0, (qp.t if self.scheme.substeps > 1 else None), None
 
     def _assemble(
         self,
