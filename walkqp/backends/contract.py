@@ -197,6 +197,18 @@ class Adapter(Protocol):
 Factory = Callable[[str, dict], Adapter]
 
 
+def equality_multipliers(qp: WindowQP, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The equality multipliers y of a solution (x, z) from stationarity, as qpsolvers does.
+
+    ``P x + q + G' z + A' y = 0`` solved for y in the least-squares sense
+    (``(0,)`` without equality rows); for a backend whose answer has no y of its own.
+    """
+    if not qp.n_eq:
+        return np.zeros(0)
+    grad = qp.P @ x + qp.q + qp.G.T @ z
+    return np.linalg.lstsq(qp.A.T, -grad, rcond=None)[0]
+
+
 def _as_float_array(a: Any) -> np.ndarray | None:
     if a is None:
         return None

@@ -77,7 +77,7 @@ from typing import Any
 import numpy as np
 
 from walkqp.backends.base import BaseAdapter
-from walkqp.backends.contract import SolveOutcome
+from walkqp.backends.contract import SolveOutcome, equality_multipliers
 from walkqp.backends.hpipm_c import ARG_FIELDS, MODES, STATUS, OcpQp
 from walkqp.backends.warmstart import shift_primal
 from walkqp.mpc.forms import parse_formulation
@@ -293,13 +293,9 @@ class HpipmAdapter(BaseAdapter):
             out.x = x if np.all(np.isfinite(x)) else None
             out.build_s, out.iterations, out.info = build_s, iters, info
             return out
-        y = np.zeros(0)
-        if qp.n_eq:
-            grad = qp.P @ x + qp.q + qp.G.T @ z
-            y = np.linalg.lstsq(qp.A.T, -grad, rcond=None)[0]
         return SolveOutcome(
             x=x,
-            y=y,
+            y=equality_multipliers(qp, x, z),
             z=z,
             status="optimal",
             found=True,

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from walkqp.backends.base import BaseAdapter
-from walkqp.backends.contract import SolveOutcome
+from walkqp.backends.contract import SolveOutcome, equality_multipliers
 from walkqp.backends.hessian import _HessianCache, _inverse_upper_factor
 from walkqp.backends.qpsolvers import classify_status
 from walkqp.mpc.qp import WindowQP
@@ -98,14 +98,9 @@ class QpmadHotAdapter(BaseAdapter):
         ineq = idx >= meq  # equality rows are not reported by get_inequality_dual
         z[idx[ineq] - meq] = signed[ineq]
         ws = np.sort(idx[ineq] - meq)
-        y = np.zeros(meq)
-        if meq:
-            # Equality multipliers from stationarity, as the qpsolvers wrapper does.
-            r = qp.P @ x + qp.q + qp.G.T @ z
-            y = np.linalg.lstsq(qp.A.T, -r, rcond=None)[0]
         return SolveOutcome(
             x=x,
-            y=y,
+            y=equality_multipliers(qp, x, z),
             z=z,
             status="optimal",
             found=True,
