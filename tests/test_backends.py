@@ -553,6 +553,65 @@ def test_isolated_hot_adapter_matches_in_process(seq):
         assert out.info["setup"]
 
 
+@pytest.mark.parametrize(
+    "variant,status",
+    [("raise", "error"), ("nan", B.STATUS_NAN), ("hang", "timeout"), ("crash", "crash")],
+)
+def test_isolated_chain_failures(variant, status, seq):
+    """A run of windows in one message: window 2 fails, the windows before it keep their
+    outcomes; after a timeout or crash the run stops there (the worker is dropped) and the
+    caller's next run starts a fresh worker, whose first outcome says the state was lost."""
+    windows, _ = seq
+    time_limit, margin, repeats = 0.3, 0.7, 2
+    with IsolatedAdapter(
+        f"{__name__}:make_fake", variant, time_limit=time_limit, margin_s=margin
+    ) as ad:
+        pid0 = ad.pid
+        t0 = time.monotonic()
+        got = list(ad.solve_chain(windows[:5], None, None, repeats))
+        assert time.monotonic() - t0 < 5 * (time_limit * repeats) + margin + 1.5
+        fatal = status in ("timeout", "crash")
+        assert len(got) == (3 if fatal else 5)
+        for i, outs in enumerate(got):
+            if i == 2:
+                assert all(o.status == status and not o.found for o in outs), outs
+                assert len(outs) == (repeats if fatal else 1)
+            else:
+                assert len(outs) == repeats and all(o.found for o in outs), outs
+        if fatal:
+            rest = list(ad.solve_chain(windows[3:5], None, None, repeats))
+            assert len(rest) == 2 and all(o.found for outs in rest for o in outs)
+            assert rest[0][0].info["worker_restarted"] and ad.pid != pid0
+        else:
+            assert ad.pid == pid0 and ad.restarts == 0
+
+
+def test_isolated_chain_matches_window_by_window(seq):
+    """solve_chain gives what solve_many + commit give window by window (a hot adapter whose
+    iterations depend on the committed previous window), and leaves the worker usable."""
+    windows, _ = seq
+    with IsolatedAdapter("daqp", "hot", time_limit=5.0) as ad:
+        one = []
+        prev = prev_qp = None
+        for qp in windows:
+            outs = ad.solve_many(qp, prev, prev_qp, 2)
+            ad.commit(qp, outs[-1])
+            one.append(outs)
+            prev, prev_qp = outs[-1], qp
+        ad.reset()
+        chained = list(ad.solve_chain(windows, None, None, 2))
+        assert len(chained) == len(one)
+        for a, b in zip(one, chained, strict=True):
+            assert [o.iterations for o in a] == [o.iterations for o in b]
+            np.testing.assert_allclose(a[-1].x, b[-1].x, atol=1e-12)
+        # a chain stopped early drops its worker: the next call is served by a fresh one
+        gen = ad.solve_chain(windows, None, None, 1)
+        next(gen)
+        gen.close()
+        out = ad.solve(windows[1], None, None)
+        assert out.found and out.info.get("worker_restarted")
+
+
 def test_isolated_unknown_names():
     with pytest.raises(KeyError, match="osqp"):
         IsolatedAdapter("nosuchsolver", "cold")

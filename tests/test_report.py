@@ -457,3 +457,29 @@ def test_solver_times_figure_draws_one_point_per_window_from_the_rounds() -> Non
     assert out["window"].tolist() == [0, 1, 2]
     assert out["time_median_s"].tolist() == [2.0, 3.0, 6.0]
     assert out["success"].tolist() == [True, True, False]
+
+
+def test_report_in_two_processes_writes_what_one_writes(run: Path, tmp_path: Path) -> None:
+    """write_report(jobs=2) runs the scenario and paper parts in other processes: the same
+    files, the same markdown, every figure a file; a write error raised in a part reaches
+    the caller as OutputWriteError."""
+    from walkqp.bench.files import OutputWriteError
+
+    copy = tmp_path / "results"
+    shutil.copytree(run, copy)
+    for md in copy.rglob("*.md"):
+        md.unlink()
+    paths = R.write_report(copy, rollouts=False, jobs=2)
+    assert sorted(p.relative_to(copy) for p in paths) == sorted(
+        p.relative_to(run) for p in R.write_report(run, rollouts=False)
+    )
+    for md in run.rglob("*.md"):
+        assert (copy / md.relative_to(run)).read_text() == md.read_text(), md
+    assert all(p.is_file() for p in paths)
+    # a part that cannot write (its report.md is a folder): its error, pickled across the
+    # process boundary
+    (copy / "nominal" / "report.md").unlink()
+    (copy / "nominal" / "report.md").mkdir()
+    (copy / "nominal" / "report.md" / "keep").write_text("")
+    with pytest.raises(OutputWriteError, match="cannot write"):
+        R.write_report(copy, rollouts=False, jobs=2)

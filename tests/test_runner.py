@@ -224,7 +224,11 @@ def test_parallel_jobs_give_the_same_rows(tmp_path):
 
 
 def test_replay_is_window_major_within_a_backend(tmp_path, monkeypatch):
-    """A backend's combinations solve window i (all repeats) before any solves i + 1; backends in turn."""
+    """A backend's combinations solve a piece of windows (all repeats) before any solves the
+    next piece (replay.RUN_WINDOWS, 2 here); each combination in window order; backends in turn."""
+    import walkqp.bench.replay as replay_mod
+
+    monkeypatch.setattr(replay_mod, "RUN_WINDOWS", 2)
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent))
     scen = tiny_scenario(tmp_path, windows=4, push=1)
     log = tmp_path / "solves.log"
@@ -251,7 +255,12 @@ def test_replay_is_window_major_within_a_backend(tmp_path, monkeypatch):
         assert [w for _, w in mine[:2]] == [-1, -1]  # the untimed solve of the settling window
         timed = mine[2:]
         assert len(timed) == 2 * 4 * 2  # 2 profiles x 4 windows x 2 repeats
-        assert [w for _, w in timed] == sorted(w for _, w in timed)  # window-major
+        # piece-major: both profiles solve windows 0-1 before either solves 2-3 ...
+        assert [w // 2 for _, w in timed] == sorted(w // 2 for _, w in timed)
+        # ... and each profile's windows come in order
+        for prof in ("high_accuracy", "default"):
+            ws = [w for n, w in timed if n == f"{c}/{prof}"]
+            assert ws == sorted(ws) and len(ws) == 4 * 2
         assert {n for n, _ in timed} == {f"{c}/high_accuracy", f"{c}/default"}
         # the repeats of one combination are back to back
         assert all(timed[i][0] == timed[i + 1][0] for i in range(0, len(timed), 2))

@@ -212,7 +212,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             try:
                 from walkqp.report import write_report
 
-                write_report(out, [sc.name for sc in scenarios])
+                write_report(out, [sc.name for sc in scenarios], jobs=cfg.jobs)
                 report = out / "README.md"
             except ImportError:
                 pass
@@ -383,7 +383,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         _err(f"{folder}: no such results folder")
         return EXIT_BAD_INPUT
     try:
-        paths = write_report(folder, args.scenario)
+        paths = write_report(folder, args.scenario, jobs=default_jobs())
     except OutputWriteError as exc:
         _err(f"{exc}; the tables are untouched")
         return EXIT_WRITE_FAILED

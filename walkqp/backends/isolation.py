@@ -17,6 +17,11 @@ talks to it over a pipe:
   one: a pipe write between two repeats wakes the parent, and the context
   switch that follows lands in the next repeat's time, which distorts the
   fastest entries most.
+* ``solve_chain(windows, previous, previous_qp, repeats)`` sends a run of
+  consecutive windows of one warm/hot chain at once: the worker solves each,
+  commits it and starts the next from it, and streams each window's outcomes
+  back as it finishes, so a window costs no round trip (two wake-ups of a
+  sleeping process) and the parent makes its rows meanwhile.
 * If the worker does not answer within ``time_limit * repeats + margin_s``
   seconds it is killed and the missing repeats are returned as
   ``status="timeout"`` outcomes; if it dies (segfault, ``os._exit``...) they
@@ -65,6 +70,7 @@ import sys
 import time
 import traceback
 import weakref
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -214,6 +220,21 @@ def _worker_main(
             # all repeats in one message: one pickle, one write, one wake-up of the parent
             # (they are all done before any is sent, so nothing is held back)
             conn.send(("outcomes", outs))
+        elif kind == "chain":
+            # a run of consecutive windows of one warm/hot chain: each solved, committed
+            # and used as the next one's previous window here, its outcomes streamed back
+            _, encs, previous, prev_enc, repeats, budget = msg
+            prev_qp = decode(prev_enc)
+            for i, enc in enumerate(encs):
+                qp = decode(enc)
+                outs = solve_repeats(adapter, qp, previous, prev_qp, repeats, budget, BaseException)
+                out = outs[-1]
+                try:
+                    adapter.commit(qp, out)
+                except BaseException:  # noqa: BLE001 - as an acknowledged commit's error: ignored
+                    pass
+                conn.send(("chain", i, outs))
+                previous, prev_qp = (out, qp) if out.found else (None, None)
         elif kind == "commit":
             _, qp_enc, outcome = msg
             try:
@@ -585,23 +606,116 @@ class IsolatedAdapter:
                 self._unacked = max(0, self._unacked - 1)
         ipc_wall = time.monotonic() - t_start
         if failure is not None:
-            status, reason = failure
-            elapsed = time.monotonic() - t_last
-            self._drop_worker()
-            while len(outcomes) < repeats:
-                out = SolveOutcome.failure(status, reason, solve_s=elapsed, wall_s=elapsed)
-                out.harness_s = elapsed  # the parent's clock: the worker never answered
-                out.info["persistent_state_lost"] = True
-                outcomes.append(out)
+            outcomes = self._failed(failure, outcomes, repeats, time.monotonic() - t_last)
+        else:
+            self._note_restart(outcomes)
+        for out in outcomes:
+            out.info["ipc_wall_s"] = ipc_wall
+        return outcomes
+
+    def solve_chain(
+        self,
+        qps: Sequence[WindowQP],
+        previous: SolveOutcome | None,
+        previous_qp: WindowQP | None,
+        repeats: int = 1,
+        budget: float = math.inf,
+    ) -> Iterator[list[SolveOutcome]]:
+        """Solve consecutive windows of one chain in the worker; yield each window's outcomes.
+
+        What ``solve_many`` then ``commit`` do window by window, in one message:
+        window i is solved (up to ``repeats`` times within ``budget``) from the
+        previous window's last outcome when that one was found (``previous``,
+        ``previous_qp`` for the first), its last outcome is committed, and its
+        outcomes are sent back as soon as they are ready, so the caller makes
+        window i's row while the worker solves window i + 1.  The worker never
+        waits for the caller between windows: the two wake-ups of a round trip
+        per window (1.6 ms measured per window of a pinned timed round, more
+        than a hot solve) are paid once per run.
+
+        Each window has the deadline of :meth:`solve_many`, ``time_limit *
+        repeats + margin_s``, counted from the arrival of the window before
+        it.  On a timeout or a crash the window's outcomes are failures, as
+        in :meth:`solve_many`, the worker is dropped and the iteration stops:
+        the caller goes on from the next window (a fresh worker, the chain's
+        state lost).  A caller that stops iterating early also drops the
+        worker (its remaining outcomes would still be in the pipe).
+        """
+        repeats = max(1, int(repeats))
+        if not qps:
+            return
+        try:
+            worker = self._ensure_worker()
+        except Exception as exc:  # noqa: BLE001
+            yield [
+                SolveOutcome.failure("error", f"cannot start worker: {exc}") for _ in range(repeats)
+            ]
+            return
+        prev_enc = worker.encode(previous_qp)
+        encs = [worker.encode(qp) for qp in qps]
+        allowed = self.time_limit * repeats + self.margin_s
+        done = 0
+        failure: tuple[str, str] | None = None
+        t_last = time.monotonic()
+        try:
+            worker.conn.send(("chain", encs, previous, prev_enc, repeats, budget))
+        except (OSError, ValueError, BrokenPipeError) as exc:
+            failure = ("crash", f"worker pipe broken: {exc}")
+        try:
+            while failure is None and done < len(qps):
+                remaining = t_last + allowed - time.monotonic()
+                if remaining <= 0 or not worker.conn.poll(max(0.0, remaining)):
+                    failure = (
+                        "timeout",
+                        f"no answer within {allowed:.3g} s (time_limit={self.time_limit:g} s x "
+                        f"{repeats} + margin {self.margin_s:g} s); worker killed",
+                    )
+                    break
+                try:
+                    msg = worker.conn.recv()
+                except (EOFError, OSError):
+                    failure = ("crash", f"worker died ({worker.exit_description()})")
+                    break
+                if msg[0] == "ack":  # a commit's, sent before this run
+                    self._unacked = max(0, self._unacked - 1)
+                    continue
+                now = time.monotonic()
+                outs = list(msg[2])
+                for out in outs:
+                    out.info["ipc_wall_s"] = now - t_last
+                t_last = now
+                self._note_restart(outs)
+                done += 1
+                yield outs
+        finally:
+            if failure is None and done < len(qps):
+                self._drop_worker()  # the caller stopped early: the pipe holds stale outcomes
+        if failure is not None:
+            yield self._failed(failure, [], repeats, time.monotonic() - t_last)
+
+    def _failed(
+        self, failure: tuple[str, str], outcomes: list[SolveOutcome], repeats: int, elapsed: float
+    ) -> list[SolveOutcome]:
+        """``outcomes`` padded to ``repeats`` with the failure; the worker dropped."""
+        status, reason = failure
+        self._drop_worker()
+        outcomes = list(outcomes)
+        while len(outcomes) < repeats:
+            out = SolveOutcome.failure(status, reason, solve_s=elapsed, wall_s=elapsed)
+            out.harness_s = elapsed  # the parent's clock: the worker never answered
+            out.info["persistent_state_lost"] = True
+            outcomes.append(out)
+        self._note_restart(outcomes)
+        return outcomes
+
+    def _note_restart(self, outcomes: list[SolveOutcome]) -> None:
+        """Note on the first outcome after a worker restart that the solver's state was lost."""
         if self._pending_restart_note and outcomes:
             outcomes[0].info["worker_restarted"] = True
             outcomes[0].info["note"] = (
                 "fresh worker after a timeout/crash: persistent solver state was lost"
             )
             self._pending_restart_note = False
-        for out in outcomes:
-            out.info["ipc_wall_s"] = ipc_wall
-        return outcomes
 
     def solve(
         self, qp: WindowQP, previous: SolveOutcome | None, previous_qp: WindowQP | None

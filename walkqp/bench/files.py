@@ -13,6 +13,7 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -26,6 +27,10 @@ class OutputWriteError(OSError):
 
     def __str__(self) -> str:
         return f"cannot write {self.path}: {self.strerror}"
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # pickled as its own arguments (a report part raises it in another process)
+        return (OutputWriteError, (self.path, OSError(self.errno, self.strerror)))
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:

@@ -3,8 +3,8 @@
 Replay mode (default): the reference rollout's windows (quadprog, exact) are
 fed, identical and in window order, to every (backend, variant, settings)
 combination, so warm and hot starts see a real MPC sequence.  The variants
-and settings of one backend go through the windows together (window-major),
-so their times are taken side by side; backends one after another.  Each window is
+and settings of one backend go through the windows together (piece by piece of
+10 windows), so their times are taken side by side; backends one after another.  Each window is
 solved ``repeat`` times with the same starting state (adapters are repeatable,
 see :mod:`walkqp.backends`); the rows keep the median and the minimum.  A
 repeat budget (``--repeat-budget``, 5 ms of solve time per window by default,
@@ -45,6 +45,14 @@ from walkqp.mpc.closedloop import Rollout
 from walkqp.mpc.qp import WindowQP
 from walkqp.mpc.scenario import Scenario
 
+#: windows a chain solves at once (:meth:`_Chain.run`): a worker is sent that many
+#: windows in one message and solves them back to back, so a window costs no pipe
+#: round trip (1.6 ms of wake-ups per window measured in a pinned timed round, more
+#: than a hot solve); a backend's variants are so side by side 10 windows at a time
+#: (the 0.2 s of a walk they cover, well under the seconds over which the machine's
+#: speed drifts), and the untimed pool parks for a timed round within one piece
+RUN_WINDOWS = 10
+
 #: statuses of a window that went over the time limit: by the harness's rule, or
 #: stopped by the backend's own limit
 OVER_TIME = frozenset({"time_limit", "timeout"})
@@ -66,11 +74,13 @@ def replay(
     """Feed the reference windows to every combination (replay mode).
 
     Combinations are grouped by backend.  Within a group (a backend's
-    variants and settings profiles) the order is window-major: every member
-    solves window i (its repeats back to back) before any solves window
-    i + 1, each with its own warm/hot chain, so the times of a backend's
-    variants are taken side by side: on a shared machine whose speed drifts
-    over seconds, guess / oracle / floor or hot / cold are paired per window.
+    variants and settings profiles) the order is piece-major: every member
+    solves a piece of :data:`RUN_WINDOWS` consecutive windows (each window's
+    repeats back to back, the piece in one message to its worker,
+    :meth:`_Chain.run`) before any solves the next piece, each with its own
+    warm/hot chain, so the times of a backend's variants are taken side by
+    side: on a shared machine whose speed drifts over seconds, guess / oracle
+    / floor or hot / cold are paired per 0.2 s of walk.
 
     The groups run in this order:
 
@@ -158,7 +168,7 @@ def replay(
         # an untimed group passes the gate before each piece of work (opening its
         # workers, priming, each window), so a timed round finds the pool parked
         chains: list[_Chain] = []
-        held = gate.hold if gate is not None else contextlib.nullcontext
+        held = gate.hold if gate is not None else _ungated
         try:
             with held():
                 for combo in group:
@@ -181,10 +191,20 @@ def replay(
                     )
                 for ch in chains:
                     ch.prime(before)
-            for w in records:
-                with held(len(chains)):
+            i = 0
+            while i < len(records):
+                with held() as piece:
+                    # a piece of RUN_WINDOWS windows, cut at the gate's next mark, so a
+                    # timed round runs where round_marks puts it
+                    size = RUN_WINDOWS
+                    left = gate.rows_to_mark() if gate is not None and chains else math.inf
+                    if math.isfinite(left):
+                        size = min(size, max(1, math.ceil(left / len(chains))))
+                    batch = records[i : i + size]
                     for ch in chains:
-                        ch.step(w)
+                        ch.run(batch)
+                    i += len(batch)
+                    piece.rows = len(chains) * len(batch)
         finally:
             for ch in chains:
                 ch.close()
@@ -228,6 +248,19 @@ def replay(
             bar.close()
 
 
+class _Piece:
+    """A piece of work inside :meth:`_Gate.hold`: the rows it made (counted on exit)."""
+
+    def __init__(self, rows: int = 0) -> None:
+        self.rows = rows
+
+
+@contextlib.contextmanager
+def _ungated(rows: int = 0) -> Iterator[_Piece]:
+    """:meth:`_Gate.hold` for work no gate parks (a timed round's)."""
+    yield _Piece(rows)
+
+
 def round_marks(rounds: int, untimed_rows: int) -> list[tuple[int, int]]:
     """When the middle timed rounds run: ``(round, untimed rows done before it)``.
 
@@ -259,20 +292,28 @@ class _Gate:
         self.done = 0
 
     @contextlib.contextmanager
-    def hold(self, rows: int = 0) -> Iterator[None]:
+    def hold(self, rows: int = 0) -> Iterator[_Piece]:
+        """Wait until the gate is open, then run the work: ``rows`` (or what the
+        yielded piece's ``rows`` is set to) count as done when it ends."""
         with self._cond:
             while not self._open:
                 self._cond.wait()
             self._busy += 1
+        piece = _Piece(rows)
         try:
-            yield
+            yield piece
         finally:
             with self._cond:
                 self._busy -= 1
-                self.done += rows
+                self.done += piece.rows
                 if self._marks and self.done >= self._marks[0]:
                     self._open = False
                 self._cond.notify_all()
+
+    def rows_to_mark(self) -> float:
+        """Untimed rows still to be done before the next mark (inf when none is left)."""
+        with self._cond:
+            return self._marks[0] - self.done if self._marks else math.inf
 
     def wait_parked(self, futures: Sequence[Any]) -> bool:
         """Wait until the next mark closed the gate and nothing holds it; False if the pool ended first."""
@@ -365,41 +406,80 @@ class _Chain:
         self.prev, self.prev_qp = (first, before.qp) if first.found else (None, None)
 
     def step(self, w: Any) -> None:
-        """Solve window ``w`` (``repeat`` times) and record its row."""
+        """Solve window ``w`` (``repeat`` times) and record its row: :meth:`run` of one window."""
+        self.run([w])
+
+    def run(self, ws: Sequence[Any]) -> None:
+        """Solve the windows ``ws`` (consecutive replayed windows) and record their rows.
+
+        A window already in the journal (``--resume``) is skipped and breaks the
+        chain; a combination given up on (``give_up_after``) gets a recorded,
+        unsolved row.  The others are solved in *runs*
+        (:meth:`walkqp.bench.solving._Isolated.solve_run`): consecutive windows
+        with no window between them, handed to the runner at once, each
+        solved from the one before it; a run never crosses the window where the
+        give-up rule could stop the combination, so the rule acts on the same
+        window as with one window at a time.  Rows are made as each window's
+        outcomes arrive.
+        """
         combo, cfg = self.combo, self.cfg
-        key = (combo.backend, combo.variant, combo.settings, w.qp.index, self.round)
-        if (*key, combo.formulation) in self.done:
-            self.chain_broken = True
-            self.prev = self.prev_qp = None
-            self.skip()
-            return
-        note = (
-            "resumed: warm/hot chain restarted here"
-            if self.chain_broken and combo.variant != "cold"
-            else ""
-        )
-        self.chain_broken = False
         k = cfg.give_up_after
-        if k and self.over is not None and self.over >= k:
-            # too slow for this controller on every window so far: recorded, not solved
-            why = (
-                f"not solved: over the {cfg.time_limit:g} s time limit on each of its first "
-                f"{k} window{'s' if k > 1 else ''} (--give-up-after {k})"
+        i = 0
+        while i < len(ws):
+            w = ws[i]
+            if self._done(w):
+                self.chain_broken = True
+                self.prev = self.prev_qp = None
+                self.skip()
+                i += 1
+                continue
+            if k and self.over is not None and self.over >= k:
+                # too slow for this controller on every window so far: recorded, not solved
+                why = (
+                    f"not solved: over the {cfg.time_limit:g} s time limit on each of its first "
+                    f"{k} window{'s' if k > 1 else ''} (--give-up-after {k})"
+                )
+                self.add(self._row(w, [SolveOutcome.failure("skipped", why)], ""))
+                i += 1
+                continue
+            longest = k - self.over if k and self.over is not None else len(ws)
+            run = [w]
+            while (
+                i + len(run) < len(ws)
+                and len(run) < longest
+                and ws[i + len(run)].qp.index == run[-1].qp.index + 1
+                and not self._done(ws[i + len(run)])
+            ):
+                run.append(ws[i + len(run)])
+            note = (
+                "resumed: warm/hot chain restarted here"
+                if self.chain_broken and combo.variant != "cold"
+                else ""
             )
-            self.add(self._row(w, [SolveOutcome.failure("skipped", why)], note))
-            return
-        if self.prev_qp is not None and self.prev_qp.index != w.qp.index - 1:
-            self.prev = self.prev_qp = None  # a subset with a gap: no previous window
-        outs = self.runner.solve_many(
-            w.qp, self.prev, self.prev_qp, cfg.repeat, cfg.repeat_budget_s
-        )
-        out = outs[-1]
-        self.runner.commit(w.qp, out)
-        row = self._row(w, outs, note)
-        self.add(row)
-        if self.over is not None:
-            self.over = self.over + 1 if row["status"] in OVER_TIME else None
-        self.prev, self.prev_qp = (out, w.qp) if out.found else (None, None)
+            self.chain_broken = False
+            if self.prev_qp is not None and self.prev_qp.index != w.qp.index - 1:
+                self.prev = self.prev_qp = None  # a subset with a gap: no previous window
+            solved = 0
+            outcomes = self.runner.solve_run(
+                [x.qp for x in run], self.prev, self.prev_qp, cfg.repeat, cfg.repeat_budget_s
+            )
+            for r, outs in zip(run, outcomes, strict=False):  # a failure may cut the run short
+                out = outs[-1]
+                row = self._row(r, outs, note if solved == 0 else "")
+                self.add(row)
+                solved += 1
+                if self.over is not None:
+                    self.over = self.over + 1 if row["status"] in OVER_TIME else None
+                self.prev, self.prev_qp = (out, r.qp) if out.found else (None, None)
+            # a run cut short (a timeout or crash ended it: the worker was dropped) goes
+            # on from the next window, from a fresh worker
+            i += max(1, solved)
+
+    def _done(self, w: Any) -> bool:
+        """Whether window ``w``'s row of this combination and round is in the journal already."""
+        combo = self.combo
+        key = (combo.backend, combo.variant, combo.settings, w.qp.index, self.round)
+        return (*key, combo.formulation) in self.done
 
     def _row(self, w: Any, outs: list[Any], note: str) -> dict[str, Any]:
         """The table row of window ``w`` from its outcomes."""

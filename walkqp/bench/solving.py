@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -40,6 +41,31 @@ def adapter_settings(combo: Combination) -> tuple[str, dict[str, Any]]:
     return spec, extra
 
 
+def chain_run(
+    runner: Any,
+    qps: Sequence[WindowQP],
+    previous: Any,
+    previous_qp: WindowQP | None,
+    repeats: int,
+    budget: float,
+) -> Iterator[list[Any]]:
+    """A run of consecutive windows of one warm/hot chain, one window after another.
+
+    Window i is solved from the last outcome of window i - 1 when that one was
+    found (``previous``, ``previous_qp`` for the first), then its last outcome
+    is committed; its outcomes are yielded.  This is what every runner's
+    ``solve_run`` does; an isolated runner does it in its worker
+    (:meth:`walkqp.backends.isolation.IsolatedAdapter.solve_chain`), without a
+    round trip per window.
+    """
+    for qp in qps:
+        outs = runner.solve_many(qp, previous, previous_qp, repeats, budget)
+        out = outs[-1]
+        runner.commit(qp, out)
+        yield outs
+        previous, previous_qp = (out, qp) if out.found else (None, None)
+
+
 # ------------------------------------------------------------------ adapters
 
 
@@ -57,6 +83,16 @@ class _InProcess:
         self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
     ) -> list[Any]:
         return solve_repeats(self.adapter, qp, previous, previous_qp, repeats, budget)
+
+    def solve_run(
+        self,
+        qps: Sequence[WindowQP],
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+    ) -> Iterator[list[Any]]:
+        return chain_run(self, qps, previous, previous_qp, repeats, budget)
 
     def commit(self, qp: WindowQP, outcome: Any) -> None:
         self.adapter.commit(qp, outcome)
@@ -193,6 +229,25 @@ class _Formed:
             self._raw = [*self._raw, (mapped[-1], outs[-1])][-self._KEEP :]
         return mapped
 
+    def solve_run(
+        self,
+        qps: Sequence[WindowQP],
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+    ) -> Iterator[list[Any]]:
+        """:func:`chain_run` on the formed windows: all formed first, outcomes mapped to U."""
+        prev = self.raw(previous, previous_qp)
+        prev_F = self.form(previous_qp)
+        Fs = [self.form(qp) for qp in qps]
+        outcomes = self.inner.solve_run(Fs, prev, prev_F, repeats, budget)
+        for F, outs in zip(Fs, outcomes, strict=False):  # a failure may cut the run short
+            mapped = [to_condensed(F, o) for o in outs]
+            if mapped:
+                self._raw = [*self._raw, (mapped[-1], outs[-1])][-self._KEEP :]
+            yield mapped
+
     def commit(self, qp: WindowQP, outcome: Any) -> None:
         self.inner.commit(self.form(qp), self.raw(outcome, qp))
 
@@ -213,6 +268,16 @@ class _Unbuildable:
         self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
     ) -> list[Any]:
         return [backends.SolveOutcome.failure("error", self.reason)]
+
+    def solve_run(
+        self,
+        qps: Sequence[WindowQP],
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+    ) -> Iterator[list[Any]]:
+        return chain_run(self, qps, previous, previous_qp, repeats, budget)
 
     def commit(self, qp: WindowQP, outcome: Any) -> None:
         pass
@@ -245,6 +310,16 @@ class _Isolated:
         self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
     ) -> list[Any]:
         return list(self.iso.solve_many(qp, previous, previous_qp, repeats, budget))
+
+    def solve_run(
+        self,
+        qps: Sequence[WindowQP],
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+    ) -> Iterator[list[Any]]:
+        return self.iso.solve_chain(qps, previous, previous_qp, repeats, budget)
 
     def commit(self, qp: WindowQP, outcome: Any) -> None:
         self.iso.commit(qp, outcome)

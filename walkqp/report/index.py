@@ -21,7 +21,7 @@ up to the paper's window 132.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -199,8 +199,40 @@ def _studies(out_dir: Path) -> list[str]:
     return out
 
 
+def _one_scenario(
+    out_dir: Path, name: str, env: dict[str, Any], env_problem: str | None
+) -> list[Path]:
+    """The figures and ``report.md`` of one scenario folder."""
+    return _scenario_report(out_dir, load_tables(out_dir, name), env, env_problem)
+
+
+def _run_parts(parts: list[tuple[Callable[..., list[Path]], tuple]], jobs: int) -> list[Path]:
+    """Run the report's independent parts, ``jobs`` at a time; their files in part order.
+
+    Each part (a scenario's report, the paper's) reads the tables and writes
+    files of its own, so they can run in separate processes
+    (:class:`concurrent.futures.ProcessPoolExecutor`, forkserver where
+    available): the report of a full run is 7 scenarios of about 10 s of
+    matplotlib drawing each.  The parts are submitted longest first (the
+    paper's, then the scenarios), and an error in any is raised here.
+    """
+    if jobs <= 1 or len(parts) <= 1:
+        return [p for fn, args in parts for p in fn(*args)]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+    with ProcessPoolExecutor(min(jobs, len(parts)), mp_context=mp.get_context(method)) as pool:
+        futures = [pool.submit(fn, *args) for fn, args in reversed(parts)][::-1]
+        return [p for f in futures for p in f.result()]
+
+
 def write_report(
-    out_dir: str | Path, scenarios: list[str] | None = None, *, rollouts: bool = True
+    out_dir: str | Path,
+    scenarios: list[str] | None = None,
+    *,
+    rollouts: bool = True,
+    jobs: int = 1,
 ) -> list[Path]:
     """Write the figures and markdown reports of a results folder.
 
@@ -210,6 +242,7 @@ def write_report(
     scenarios : scenario folders to report on (default: every scenario folder
         found).  Names without a folder are listed as absent in README.md.
     rollouts : run the two short reference rollouts Fig. 1 needs (~2 s).
+    jobs : processes the scenario reports and the paper's run in (:func:`_run_parts`).
 
     Returns
     -------
@@ -222,11 +255,11 @@ def write_report(
     present = discover_scenarios(out_dir)
     names = present if scenarios is None else list(dict.fromkeys(scenarios))
     requested_missing = [n for n in names if n not in present]
-    written: list[Path] = []
-    for name in names:
-        if name in present:
-            written += _scenario_report(out_dir, load_tables(out_dir, name), env, env_problem)
-    written += _paper_report(out_dir, env, env_problem, rollouts)
+    parts: list[tuple[Callable[..., list[Path]], tuple]] = [
+        (_one_scenario, (out_dir, name, env, env_problem)) for name in names if name in present
+    ]
+    parts.append((_paper_report, (out_dir, env, env_problem, rollouts)))
+    written = _run_parts(parts, jobs)
     written.append(_readme(out_dir, present, requested_missing, env, env_problem))
     return written
 
