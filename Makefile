@@ -30,7 +30,7 @@ $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 # each of its first 30 windows is not solved on the other 270 (--give-up-after 30: its
 # rows say so, status skipped): ECOS and QTQP have no time limit of their own and take
 # 60-80 ms a window.  A window is solved up to 5 times, until its solves add up to more
-# than 5 ms (--repeat-budget 0.005: a solve under 1.25 ms keeps its 5 repeats).
+# than 2 ms (--repeat-budget 0.002: a solve under 0.4 ms keeps its 5 repeats).
 # These are the defaults, --jobs one per available core (2 here).
 # The wall time of the committed run is in results/README.md.
 bench: $(STAMP)

@@ -69,11 +69,11 @@ def test_the_plain_command_runs_as_make_bench_does(tmp_path, monkeypatch):
     assert cfg["nominal"].time_limit == 0.02 and cfg["fast"].time_limit == 0.005
     for c in cfg.values():
         assert c.give_up_after == GIVE_UP_AFTER == 30
-        assert c.repeat_budget_s == REPEAT_BUDGET_S == 0.005
+        assert c.repeat_budget_s == REPEAT_BUDGET_S == 0.002
         assert c.jobs == default_jobs() == len(os.sched_getaffinity(0))
     env = json.loads((out / "environment.json").read_text())
     assert env["time_limit"] == {"nominal": 0.02, "fast": 0.005}
-    assert env["repeat_budget_s"] == 0.005 and env["jobs"] == default_jobs()
+    assert env["repeat_budget_s"] == 0.002 and env["jobs"] == default_jobs()
     run = json.loads((out / "fast" / "run_time.json").read_text())
     assert run["time_limit_s"] == 0.005 and run["give_up_after"] == 30
 

@@ -15,9 +15,15 @@ give up after
     each of its first 30 windows is recorded, not solved, on the others
     (``--give-up-after 0`` never gives up).
 repeat budget
-    :data:`REPEAT_BUDGET_S` = 5 ms of solve time per window: a window is
+    :data:`REPEAT_BUDGET_S` = 2 ms of solve time per window: a window is
     solved up to ``--repeat`` times until its solves add up to more than this
-    (``--repeat-budget none``: every repeat).
+    (``--repeat-budget none``: every repeat).  A solve under 0.4 ms keeps its
+    5 repeats (walkqp's variants, pyqpmad hot: the entries the targets
+    compare), quadprog hot (0.6 ms) gets 4, a 1.2 ms cold solve 2, a solve
+    over 2 ms one, as qpbenchmark times every solve.  Against the 5 ms of the
+    previous default this takes the harness CPU time of a full ``make bench``
+    from 945 s to 718 s (the committed run's rows, their repeats recounted),
+    the median over 300 windows of a slow entry staying a median.
 jobs
     One per core this process may run on (``os.sched_getaffinity``, else
     ``os.cpu_count``): :func:`default_jobs`.
@@ -45,7 +51,7 @@ __all__ = [
 GIVE_UP_AFTER = 30
 
 #: ``--repeat-budget``'s default, in seconds
-REPEAT_BUDGET_S = 0.005
+REPEAT_BUDGET_S = 0.002
 
 #: the value of a limit switched off (``none``): never reached
 NO_LIMIT = math.inf

@@ -125,12 +125,29 @@ def zmp_violation(
     return float(max(0.0, np.max(viol)))
 
 
+#: the qpsolvers Problem of the last few windows evaluated (every combination's row of a
+#: window is evaluated against the same one): ``id(qp) -> (qp, problem)``
+_PROBLEMS: dict[int, tuple[WindowQP, Any]] = {}
+
+
+def _problem(qp: WindowQP) -> Any:
+    """``qpsolvers.Problem`` of ``qp`` (its matrices as they are), made once per window object."""
+    import qpsolvers
+
+    hit = _PROBLEMS.get(id(qp))
+    if hit is not None and hit[0] is qp:
+        return hit[1]
+    problem = qpsolvers.Problem(**qp.problem())
+    if len(_PROBLEMS) >= 8:
+        _PROBLEMS.clear()
+    _PROBLEMS[id(qp)] = (qp, problem)
+    return problem
+
+
 def _qpsolvers_solution(qp: WindowQP, x: np.ndarray, y: Any, z: Any) -> Any:
     import qpsolvers
 
-    data = qp.problem()
-    problem = qpsolvers.Problem(**data)
-    sol = qpsolvers.Solution(problem)
+    sol = qpsolvers.Solution(_problem(qp))
     sol.found = True
     sol.x = np.asarray(x, dtype=float)
     sol.y = None if y is None else np.asarray(y, dtype=float).reshape(-1)

@@ -7,10 +7,10 @@ and settings of one backend go through the windows together (piece by piece of
 10 windows), so their times are taken side by side; backends one after another.  Each window is
 solved ``repeat`` times with the same starting state (adapters are repeatable,
 see :mod:`walkqp.backends`); the rows keep the median and the minimum.  A
-repeat budget (``--repeat-budget``, 5 ms of solve time per window by default,
-:mod:`walkqp.bench.defaults`) stops repeating a slow backend early: a 1 ms
-solve gets its 5 repeats, a 10 ms solve one (the row says how many repeats it
-got).  A solve slower than the time limit is a
+repeat budget (``--repeat-budget``, 2 ms of solve time per window by default,
+:mod:`walkqp.bench.defaults`) stops repeating a slow backend early: a 0.3 ms
+solve gets its 5 repeats, a 1.2 ms solve 2, a 3 ms solve one (the row says how
+many repeats it got).  A solve slower than the time limit is a
 failure even when it found the solution (qpbenchmark's runtime rule).
 With ``give_up_after = K`` (``--give-up-after``) a combination over the time
 limit on each of its first K windows is not solved on the others: their rows
