@@ -83,7 +83,7 @@ def _windows(name: str, ref: pd.DataFrame, rng: np.random.Generator) -> pd.DataF
                     "objective_error": 1e-12 * rng.random() if ok else 1e-3, "primal_residual": 1e-14 * rng.random(),
                     "dual_residual": np.nan, "duality_gap": np.nan, "zmp_violation_m": 0.0,
                     "mode": "replay", "repeats": 3, "reason": "" if ok else "iteration limit reached",
-                    "round": 0, "window_build_s": 2e-4, "step_s": t + 2e-4,
+                    "round": 0, "window_build_s": 2e-4, "step_s": t + 2e-4, "harness_s": 1.1 * t,
                 })  # fmt: skip
     return pd.DataFrame(rows)
 
@@ -483,3 +483,41 @@ def test_report_in_two_processes_writes_what_one_writes(run: Path, tmp_path: Pat
     (copy / "nominal" / "report.md" / "keep").write_text("")
     with pytest.raises(OutputWriteError, match="cannot write"):
         R.write_report(copy, rollouts=False, jobs=2)
+
+
+def test_entry_cost_sums_harness_time_times_repeats_over_the_scenarios() -> None:
+    """entry_cost.csv: per entry, the sum of harness_s x repeats over every scenario's rows;
+    skipped rows counted apart; the costliest first, shares adding to 1."""
+    from walkqp.report.cost import cost_lines, entry_costs
+
+    def rows(entries):
+        return pd.DataFrame(
+            entries,
+            columns=["backend", "variant", "settings", "harness_s", "repeats", "status", "success"],
+        )
+
+    a = rows(
+        [
+            ["quadprog", "hot", "high_accuracy", 1e-3, 4, "optimal", True],
+            ["quadprog", "hot", "high_accuracy", 2e-3, 1, "optimal", True],
+            ["ecos", "cold", "high_accuracy", 0.05, 1, "time_limit", False],
+            ["ecos", "cold", "high_accuracy", np.nan, 1, "skipped", False],
+        ]
+    )
+    b = rows([["quadprog", "hot", "high_accuracy", 3e-3, 2, "optimal", False]])
+    c = entry_costs({"nominal": a, "fast": b})
+    assert list(c["backend"]) == ["ecos", "quadprog"]  # 50 ms before 12 ms
+    q = c[c["backend"] == "quadprog"].iloc[0]
+    assert q["harness_cpu_s"] == pytest.approx(4e-3 + 2e-3 + 6e-3)
+    assert q["scenarios"] == 2 and q["rows"] == 3 and q["success_rate"] == pytest.approx(2 / 3)
+    e = c[c["backend"] == "ecos"].iloc[0]
+    assert e["skipped_rows"] == 1 and e["harness_cpu_s"] == pytest.approx(0.05)
+    assert c["share"].sum() == pytest.approx(1.0)
+    text = "\n".join(cost_lines(c, ["nominal", "fast"]))
+    assert "62 ms" not in text and "ecos | cold" in text and "0 s for 2 entries" in text
+
+
+def test_index_writes_the_entry_costs_of_the_run(run: Path) -> None:
+    costs = pd.read_csv(run / "entry_cost.csv")
+    assert len(costs) and costs["harness_cpu_s"].is_monotonic_decreasing
+    assert "## What each entry cost" in (run / "README.md").read_text()

@@ -11,6 +11,7 @@ module             what it holds
 ``headline``       the closing lines: fastest backend per profile, walkqp's ratio
 ``paper``          ``paper/report.md`` and the paper's Figs. 1-4
 ``index``          :func:`write_report` and ``README.md``, the index of a run
+``cost``           ``entry_cost.csv``: the harness CPU time each entry of the run cost
 ``verify``         the results checker CI runs (``python -m walkqp.report.verify``)
 ``realtime``       the real-time budget study's report, claim and checker
 ``figures/``       one pure function per figure, split by subject

@@ -10,7 +10,8 @@ and writes
 - ``out_dir/<scenario>/report.md`` and ``out_dir/<scenario>/figures/*.png``;
 - ``out_dir/paper/report.md`` (the paper's claims next to this run's numbers,
   :func:`claims`) and ``out_dir/paper/fig{1,2,3,4}_*.png``;
-- ``out_dir/README.md``, the index.
+- ``out_dir/README.md``, the index, and ``out_dir/entry_cost.csv`` (what each entry
+  cost, :mod:`walkqp.report.cost`).
 
 Every file is written atomically.  Nothing here raises on a partial run (a
 quick run with only some scenarios, a table missing, a backend absent): what
@@ -25,7 +26,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from walkqp.bench.files import write_text
+from walkqp.bench.files import write_csv, write_text
+from walkqp.report.cost import cost_lines, entry_costs
 from walkqp.report.markdown import _fmt, header_lines, md_table, ranked_summary
 from walkqp.report.paper import _paper_report
 from walkqp.report.scenario import _scenario_report
@@ -64,12 +66,15 @@ def _readme(
     requested_missing: list[str],
     env: dict[str, Any],
     env_problem: str,
-) -> Path:
+) -> list[Path]:
+    """``README.md``, the index of the run, and ``entry_cost.csv`` (:mod:`walkqp.report.cost`)."""
     lines = ["# Results", "", *header_lines(env, env_problem), "## Scenarios", ""]
     body = []
     walls: list[float | None] = []
+    windows: dict[str, Any] = {}
     for name in present:
         st = load_tables(out_dir, name)
+        windows[name] = st.windows
         rep = out_dir / name / "report.md"
         link = f"[{name}]({name}/report.md)" if rep.is_file() else f"{name} (no report written)"
         n = (
@@ -129,12 +134,17 @@ def _readme(
             f"Requested but absent from the results folder: {', '.join(requested_missing)}.",
             "",
         ]
+    written = []
+    costs = entry_costs(windows)
+    if len(costs):
+        written.append(write_csv(out_dir / "entry_cost.csv", costs))
+        lines += cost_lines(costs, [n for n, w in windows.items() if w is not None])
     lines += _backend_section(env)
     lines += ["## The paper", "", f"[The paper's claims and Figs. 1-4]({PAPER_DIR}/report.md)", ""]
     figs = sorted((out_dir / PAPER_DIR).glob("fig*.png"))
     lines += [f"- [{p.stem}]({PAPER_DIR}/{p.name})" for p in figs]
     lines += _studies(out_dir)
-    return write_text(out_dir / "README.md", "\n".join(lines).rstrip() + "\n")
+    return [*written, write_text(out_dir / "README.md", "\n".join(lines).rstrip() + "\n")]
 
 
 def _wall_time(folder: Path) -> float | None:
@@ -260,7 +270,7 @@ def write_report(
     ]
     parts.append((_paper_report, (out_dir, env, env_problem, rollouts)))
     written = _run_parts(parts, jobs)
-    written.append(_readme(out_dir, present, requested_missing, env, env_problem))
+    written += _readme(out_dir, present, requested_missing, env, env_problem)
     return written
 
 
