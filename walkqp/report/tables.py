@@ -24,6 +24,7 @@ from walkqp.mpc.closedloop import TRAJECTORY_COLUMNS
 #: the paper's scenarios and their roles
 BUILTIN = (
     "nominal", "perturbed", "variable", "variable-perturbed", "fast", "turning", "turning-perturbed",
+    "free-steps", "free-steps-perturbed",
 )  # fmt: skip
 
 

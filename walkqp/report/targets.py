@@ -16,12 +16,13 @@ Targets (the control-step issue and issue 20's fair headline):
 
 - walkqp guess step <= 0.1 x the fastest step of any other (backend, variant,
   formulation) (its window build + its solve) on the constant-sampling
-  scenarios, <= 0.3 x on the variable ones;
+  scenarios, <= 0.3 x on the others (variable sampling, turning, free
+  footsteps: issue 21);
 - the dense window build <= 0.25 x the fastest native hot solve (nominal);
 - walkqp guess <= 1.2 x oracle (every scenario); oracle <= 1.5 x floor (nominal);
 - worst case: walkqp guess p99 <= the fastest other backend's hot median (every scenario);
-- variable sampling and turning feet: the guess needs zero active-set changes in >= 95 % of
-  windows (variable, turning);
+- variable sampling, turning feet and free footsteps: the guess needs zero active-set changes
+  in >= 95 % of windows (variable, turning, free-steps);
 - and the previous round's: guess <= 0.2 x the fastest qpsolvers entry, < 1 x the fastest
   factorized native dense solver (nominal).
 """
@@ -41,7 +42,7 @@ from walkqp.report.verdicts import _check, _Claim
 CONSTANT = ("nominal", "perturbed", "fast")
 VARIABLE = ("variable", "variable-perturbed")
 #: scenarios whose guess must need zero active-set changes in >= 95 % of windows
-ZERO_CHANGE = ("variable", "turning")
+ZERO_CHANGE = ("variable", "turning", "free-steps")
 
 
 def _claim(
