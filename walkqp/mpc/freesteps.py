@@ -73,11 +73,13 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import scipy.linalg
 
 from walkqp.mpc.gait import Polygon, Timeline, foot_corners, polygon_from_points
+from walkqp.mpc.lazy import Deferred
 from walkqp.mpc.model import Prediction
 from walkqp.mpc.qp import WindowLayout, WindowQP
 from walkqp.mpc.sampling import SamplingScheme
@@ -282,6 +284,160 @@ class FreeStepPlan:
         return self.foot_polygon(placed[poly]) if poly in placed else None
 
 
+RUN_PLACED, RUN_FREE, RUN_HULL = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class SupportRun:
+    """Consecutive samples of one phase of a window: one polygon, one ZMP reference.
+
+    ``kind``: RUN_PLACED (the rectangle of the placed foot ``poly``), RUN_FREE (the
+    rectangle of free step ``var``, normals ``normals`` rotated by its planned yaw,
+    known before the QP) or RUN_HULL (the hull of the placed feet ``other`` and
+    ``landed``).  ``ref``: the placed foot whose centre is the reference, -1 for the
+    middle of ``feet`` (the initial double support), -2 for a free foot (the
+    reference is ``U_f F``, the constant part 0).
+    """
+
+    k0: int
+    length: int
+    phase: int
+    kind: int
+    poly: int
+    var: int
+    ref: int
+    other: int
+    landed: int
+    feet: tuple[int, ...]
+    normals: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class StepRows:
+    """The kinematic rows of free step ``var`` (foot ``foot``), stepping from foot ``prev``:
+    placed (its yaw is read per window) or free step ``prev_var`` (normals ``normals``
+    rotated by its planned yaw)."""
+
+    var: int
+    foot: int
+    prev: int
+    prev_var: int
+    reach: Polygon
+    normals: np.ndarray | None
+
+
+def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def small_hull(points: np.ndarray, centre: np.ndarray) -> Polygon:
+    """:func:`walkqp.mpc.gait.polygon_from_points` of a few points (heading 0), without Qhull.
+
+    Andrew's monotone chain gives the hull's vertices counterclockwise; the
+    collinear filter, the normals, the offsets and the order of the edges (from
+    the one whose normal is closest to +x) are those of ``polygon_from_points``,
+    computed from the same vertex pairs, so the rows are the same numbers.  Two
+    feet make 8 points: Qhull's set-up costs ~0.35 ms, this ~30 us.
+    """
+    pts = sorted(map(tuple, points.tolist()))
+    lower: list[tuple[float, float]] = []
+    for p in pts:
+        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= 0.0:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple[float, float]] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= 0.0:
+            upper.pop()
+        upper.append(p)
+    verts_l = lower[:-1] + upper[:-1]
+    n = len(verts_l)
+    keep = []
+    for i in range(n):
+        a, b, c = verts_l[i - 1], verts_l[i], verts_l[(i + 1) % n]
+        cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
+        if abs(cross) > 1e-12:
+            keep.append(b)
+    verts = np.array(keep)
+    edges = np.roll(verts, -1, axis=0) - verts
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = np.einsum("ij,ij->i", normals, verts)
+    rel = np.mod(np.arctan2(normals[:, 1], normals[:, 0]) + math.pi, 2 * math.pi)
+    rel -= math.pi
+    p = len(verts)
+    first = min(range(p), key=lambda j: (round(abs(float(rel[j])), 9), bool(rel[j] < 0)))
+    order = (np.arange(p) + first) % p
+    return Polygon(normals[order], offsets[order], verts[order], np.asarray(centre, float), 0.0)
+
+
+_ZERO2 = np.zeros(2)
+
+
+@dataclass(frozen=True)
+class RowIndex:
+    """The row bookkeeping of a window given the number of edges of each run's polygon.
+
+    ``gather`` picks each ZMP row's (normal, offset) from the table of the runs'
+    polygons (run by run, edge by edge); the other arrays are the layout's
+    (:class:`walkqp.mpc.qp.WindowLayout`), ``row_sample``/``row_var`` on the ZMP
+    rows only, ``all_sample`` on every row.
+    """
+
+    run_len: np.ndarray
+    per_sample: np.ndarray
+    offsets: np.ndarray
+    row_sample: np.ndarray
+    row_var: np.ndarray
+    gather: np.ndarray
+    all_sample: np.ndarray
+    row_edge: np.ndarray
+    row_polygon: np.ndarray
+    row_kind: np.ndarray
+    row_foot: np.ndarray
+
+
+def row_index(
+    runs: tuple[SupportRun, ...] | list[SupportRun],
+    n_edges: list[int],
+    N: int,
+    phase: np.ndarray,
+    step_layout: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> RowIndex:
+    """The :class:`RowIndex` of ``runs`` whose polygons have ``n_edges`` edges (no loop
+    over the samples): sample k of run i has ``n_edges[i]`` rows, edges 0..c-1."""
+    run_len = np.array([r.length for r in runs], dtype=int)
+    nrow = np.array(n_edges, dtype=int)
+    per_sample = np.repeat(nrow, run_len)
+    offsets = np.concatenate(([0], np.cumsum(per_sample)[:-1])).astype(int)
+    row_sample = np.repeat(np.arange(N), per_sample)
+    m_z = row_sample.shape[0]
+    row_edge = np.arange(m_z) - offsets[row_sample]
+    run_rows = nrow * run_len
+    row_run = np.repeat(np.arange(len(runs)), run_rows)
+    base = np.concatenate(([0], np.cumsum(nrow)[:-1]))
+    k_sample, k_foot, k_edge = step_layout
+    n_k = k_sample.shape[0]
+    out = RowIndex(
+        run_len=run_len,
+        per_sample=per_sample,
+        offsets=offsets,
+        row_sample=row_sample,
+        row_var=np.array([r.var for r in runs], dtype=int)[row_run],
+        gather=base[row_run] + row_edge,
+        all_sample=np.concatenate([row_sample, k_sample]),
+        row_edge=np.concatenate([row_edge, k_edge]),
+        row_polygon=np.concatenate([phase[row_sample], -np.ones(n_k, dtype=int)]),
+        row_kind=np.concatenate(
+            [np.full(m_z, ROW_ZMP, dtype=int), np.full(n_k, ROW_STEP, dtype=int)]
+        ),
+        row_foot=np.concatenate([np.array([r.poly for r in runs], dtype=int)[row_run], k_foot]),
+    )
+    for v in out.__dict__.values():
+        v.flags.writeable = False  # shared by the windows of a pattern: read-only
+    return out
+
+
 @dataclass(frozen=True)
 class WindowPattern:
     """What a free-step window at a time t0 shares with every window at t0 with the same
@@ -296,6 +452,11 @@ class WindowPattern:
     free: tuple[int, ...]
     vref: np.ndarray
     kinds: tuple[str, ...]
+    runs: tuple[SupportRun, ...] = ()
+    steps: tuple[StepRows, ...] = ()
+    polygon_span: dict[int, tuple[int, int]] | None = None
+    step_layout: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    rows: RowIndex | None = None
 
 
 class FreeStepBuilder:
@@ -321,8 +482,6 @@ class FreeStepBuilder:
         self.geometry = self.plan
         self._base: dict[int, SamplingData] = {}
         self._free: dict[tuple[int, bytes], FreeStepData] = {}
-        self._hulls: dict[tuple, Polygon] = {}
-        self._rotated: dict[float, np.ndarray] = {}
         self._patterns: dict[tuple, WindowPattern] = {}
 
     def data(self, sampling_id: int) -> SamplingData:
@@ -363,22 +522,6 @@ class FreeStepBuilder:
             self.timeline.phase_index(times)
         ]
 
-    def _hull(self, a: Foot, b: Foot) -> Polygon:
-        key = (a, b)
-        h = self._hulls.get(key)
-        if h is None:
-            if len(self._hulls) > 256:
-                self._hulls.clear()
-            h = self._hulls[key] = self.plan.hull(a, b)
-        return h
-
-    def _local(self, yaw: float) -> np.ndarray:
-        """The foot rectangle's unit normals rotated by ``yaw`` (edge j stays edge j)."""
-        a = self._rotated.get(yaw)
-        if a is None:
-            a = self._rotated[yaw] = self.plan.foot.normals @ rotation(yaw).T
-        return a
-
     def pattern(self, t0: float, placed_ids: frozenset[int]) -> WindowPattern:
         """The state- and position-independent part of the window at ``t0`` (cached).
 
@@ -417,6 +560,60 @@ class FreeStepBuilder:
         vref = np.column_stack(
             [np.cos(ang) * v[0] - np.sin(ang) * v[1], np.sin(ang) * v[0] + np.cos(ang) * v[1]]
         )
+        # the runs of samples of one phase (each has one polygon and one reference)
+        starts = np.flatnonzero(np.diff(phase, prepend=-1))
+        lengths = np.diff(np.append(starts, N))
+        runs = []
+        for k0, length in zip(starts.tolist(), lengths.tolist(), strict=True):
+            poly, rf, other = supports[k0]
+            ph = plan.timeline.phases[int(phase[k0])]
+            landed = max(ph.feet)
+            if poly == -1:
+                kind, a = RUN_HULL, None
+            elif poly in placed_ids:
+                kind, a = RUN_PLACED, None
+            else:
+                kind, a = RUN_FREE, self.plan.foot.normals @ rotation(plan.yaw(poly)).T
+            ref = -2 if rf in var else rf
+            runs.append(
+                SupportRun(
+                    k0,
+                    length,
+                    int(phase[k0]),
+                    kind,
+                    poly,
+                    var.get(poly, -1),
+                    ref,
+                    other,
+                    landed,
+                    tuple(ph.feet),
+                    a,
+                )  # fmt: skip
+            )
+        steps, k_sample, k_foot, k_edge = [], [], [], []
+        for j, f in enumerate(free):
+            p = plan.prev_of[f]
+            K = plan.reach[plan.side[f]]
+            if p not in placed_ids and p not in var:
+                raise ValueError(f"t0={t0}: foot {f} steps from foot {p}, neither placed nor free")
+            a = None if p in placed_ids else K.normals @ rotation(plan.yaw(p)).T
+            steps.append(StepRows(j, f, p, var.get(p, -1), K, a))
+            c = K.normals.shape[0]
+            k_sample += [int(np.argmax(select[:, j]))] * c
+            k_foot += [f] * c
+            k_edge += list(range(c))
+        step_layout = (
+            np.asarray(k_sample, dtype=int),
+            np.asarray(k_foot, dtype=int),
+            np.asarray(k_edge, dtype=int),
+        )
+        rows = None
+        if all(r.kind != RUN_HULL for r in runs):
+            n_edges = [self.plan.foot.offsets.shape[0]] * len(runs)
+            rows = row_index(runs, n_edges, N, phase, step_layout)
+        span: dict[int, tuple[int, int]] = {}
+        for k, p in enumerate(phase.tolist()):
+            span[p] = (span[p][0], k) if p in span else (k, k)
         pat = WindowPattern(
             sampling_id=sid,
             data=d,
@@ -427,6 +624,11 @@ class FreeStepBuilder:
             free=tuple(free),
             vref=vref,
             kinds=tuple(plan.timeline.phases[int(p)].kind for p in phase),
+            runs=tuple(runs),
+            steps=tuple(steps),
+            polygon_span=span,
+            step_layout=step_layout,
+            rows=rows,
         )
         if len(self._patterns) >= 4096:
             del self._patterns[next(iter(self._patterns))]
@@ -441,12 +643,21 @@ class FreeStepBuilder:
         *,
         index: int = 0,
         name: str = "",
+        lazy_G: bool = False,
         **_ignored: object,
     ) -> WindowQP:
         """The window at ``t0`` from ``state`` (3, 2) with the feet ``placed`` on the ground.
 
         ``placed`` defaults to the two initial feet.  Rows and objective as in
-        the module docstring.
+        the module docstring.  What depends on the timing only (the runs of
+        samples of one support, the free steps, U_f, the rotated normals of the
+        free feet, the layout of the kinematic rows: :meth:`pattern`) is found
+        before; per window, with no loop over the samples, only what depends on
+        the state and the placed feet: the normals and offsets ``b + a . f`` of
+        the placed feet (and the hull of a double support on two placed feet),
+        h, q and the reference.  ``lazy_G``: G is a :class:`walkqp.mpc.lazy.Deferred`,
+        formed on its first read (the home-grown solver reads the rows from
+        the layout and never forms it).
         """
         plan = self.plan
         placed = plan.initial_feet() if placed is None else dict(placed)
@@ -456,76 +667,58 @@ class FreeStepBuilder:
         pat = self.pattern(t0, frozenset(placed))
         d, fd = pat.data, pat.free_data
         pred, N = d.pred, d.N
-        free, phases = pat.free, plan.timeline.phases
+        free = pat.free
         m = len(free)
-        var = {f: j for j, f in enumerate(free)}
-        n = 2 * N + 2 * m
-        ref = np.zeros((N, 2))
-        # per sample: normals, offsets (about the origin for placed polygons, about
-        # the foot centre for a free foot) and the free step of the polygon (-1)
-        A_l, b_l, v_l, poly_l = [], [], [], []
-        for k, (poly, rf, other) in enumerate(pat.supports):
-            if rf >= 0 and rf not in var:
-                ref[k] = placed[rf].position
-            elif rf < 0:  # the initial double support: the middle of the two feet
-                ph = phases[int(pat.phase[k])]
-                ref[k] = (placed[ph.feet[0]].position + placed[ph.feet[1]].position) / 2
-            if poly == -1:
-                pg = self._hull(placed[other], placed[max(phases[int(pat.phase[k])].feet)])
-                a, b, j = pg.normals, pg.offsets, -1
-            elif poly in placed:
-                f = placed[poly]
-                a = self._local(f.yaw)
-                a, b, j = a, plan.foot.offsets + a @ f.position, -1
+        foot = plan.foot
+        # per run: the polygon's normals and offsets (a table), the reference
+        tab_n, tab_b, ref_l = [], [], []
+        for run in pat.runs:
+            if run.kind == RUN_HULL:
+                fa, fb = placed[run.other], placed[run.landed]
+                pa, pb = plan.foot_polygon(fa), plan.foot_polygon(fb)
+                pg = small_hull(
+                    np.vstack([pa.vertices, pb.vertices]), (fa.position + fb.position) / 2
+                )
+                tab_n.append(pg.normals)
+                tab_b.append(pg.offsets)
+            elif run.kind == RUN_PLACED:
+                f = placed[run.poly]
+                a = foot.normals @ rotation(f.yaw).T
+                tab_n.append(a)
+                tab_b.append(foot.offsets + a @ f.position)
             else:
-                a, b, j = self._local(plan.yaw(poly)), plan.foot.offsets, var[poly]
-            A_l.append(a)
-            b_l.append(b)
-            v_l.append(j)
-            poly_l.append(poly)
-        per_sample = np.array([a.shape[0] for a in A_l], dtype=int)
-        row_sample = np.repeat(np.arange(N), per_sample)
-        normals = np.vstack(A_l)
-        m_z = row_sample.shape[0]
-        G_z = np.zeros((m_z, n))
-        G_z[:, :N] = normals[:, :1] * pred.Pzu[row_sample]
-        G_z[:, N : 2 * N] = normals[:, 1:] * pred.Pzu[row_sample]
-        row_var = np.repeat(np.array(v_l, dtype=int), per_sample)
-        fr = np.flatnonzero(row_var >= 0)
-        G_z[fr, 2 * N + row_var[fr]] = -normals[fr, 0]
-        G_z[fr, 2 * N + m + row_var[fr]] = -normals[fr, 1]
+                tab_n.append(run.normals)
+                tab_b.append(foot.offsets)
+            if run.ref >= 0:
+                ref_l.append(placed[run.ref].position)
+            elif run.ref == -1:
+                ref_l.append((placed[run.feet[0]].position + placed[run.feet[1]].position) / 2)
+            else:
+                ref_l.append(_ZERO2)
+        rows = pat.rows
+        if rows is None:  # a hull: its number of edges is known now only
+            rows = row_index(pat.runs, [b.shape[0] for b in tab_b], N, pat.phase, pat.step_layout)
+        gather = rows.gather
+        normals = np.concatenate(tab_n)[gather]
+        row_sample = rows.row_sample
+        ref = np.repeat(np.array(ref_l), rows.run_len, axis=0)
         Z0 = pred.Pzs @ state  # (N, 2)
-        h_z = np.concatenate(b_l) - np.einsum("ij,ij->i", normals, Z0[row_sample])
-        offsets = np.concatenate(([0], np.cumsum(per_sample)[:-1]))
-        row_edge = np.arange(m_z) - offsets[row_sample]
-        # kinematic rows, step by step
-        k_rows, k_h, k_n, k_sample, k_foot, k_edge = [], [], [], [], [], []
-        for j, f in enumerate(free):
-            p = plan.prev_of[f]
-            K = plan.reach[plan.side[f]]
-            a = K.normals @ rotation(placed[p].yaw if p in placed else plan.yaw(p)).T
-            c = a.shape[0]
-            g = np.zeros((c, n))
-            g[:, 2 * N + j] = a[:, 0]
-            g[:, 2 * N + m + j] = a[:, 1]
-            hk = K.offsets.copy()
-            if p in placed:
-                hk = hk + a @ placed[p].position
-            elif p in var:
-                g[:, 2 * N + var[p]] -= a[:, 0]
-                g[:, 2 * N + m + var[p]] -= a[:, 1]
+        h_z = np.concatenate(tab_b)[gather] - np.einsum("ij,ij->i", normals, Z0[row_sample])
+        # kinematic rows, step by step (a few steps)
+        k_h, k_n = [], []
+        for st in pat.steps:
+            if st.prev_var >= 0:
+                k_n.append(st.normals)
+                k_h.append(st.reach.offsets.copy())
             else:
-                raise ValueError(f"{name}: foot {f} steps from foot {p}, neither placed nor free")
-            k_rows.append(g)
-            k_h.append(hk)
-            k_n.append(a)
-            k_sample += [int(np.argmax(fd.select[:, j]))] * c
-            k_foot += [f] * c
-            k_edge += list(range(c))
-        G = np.vstack([G_z, *k_rows])
+                p = placed[st.prev]
+                a = st.reach.normals @ rotation(p.yaw).T
+                k_n.append(a)
+                k_h.append(st.reach.offsets + a @ p.position)
         h = np.concatenate([h_z, *k_h])
         # gradient (module docstring)
-        q = np.zeros(n)
+        n = 2 * N + 2 * m
+        q = np.empty(n)
         a_, b_ = fd.alpha, fd.beta
         ev = pred.Pvs @ state - pat.vref
         ez = Z0 - ref
@@ -533,35 +726,36 @@ class FreeStepBuilder:
         qF = -b_ * fd.select.T @ ez  # (m, 2)
         q[:N], q[N : 2 * N] = qU[:, 0], qU[:, 1]
         q[2 * N : 2 * N + m], q[2 * N + m :] = qF[:, 0], qF[:, 1]
-        n_k = len(k_sample)
         placed_arr = np.array(
             [[f.id, f.x, f.y, f.yaw] for f in sorted(placed.values(), key=lambda f: f.id)]
         )
+        row_normal = np.vstack([normals, *k_n])
+        make_G = partial(
+            free_rows_G, pred.Pzu, row_sample, row_normal, rows.row_var,
+            tuple((st.var, st.prev_var, st.reach.offsets.shape[0]) for st in pat.steps), n,
+        )  # fmt: skip
         layout = WindowLayout(
             intervals=d.intervals,
             sample_times=pat.times,
-            rows_per_sample=per_sample,
-            row_sample=np.concatenate([row_sample, np.asarray(k_sample, dtype=int)]),
-            row_edge=np.concatenate([row_edge, np.asarray(k_edge, dtype=int)]),
-            row_polygon=np.concatenate([pat.phase[row_sample], -np.ones(n_k, dtype=int)]),
+            rows_per_sample=rows.per_sample,
+            row_sample=rows.all_sample,
+            row_edge=rows.row_edge,
+            row_polygon=rows.row_polygon,
             sample_phase=pat.kinds,
             sample_polygon=pat.phase,
             n_fixed=0,
-            row_kind=np.concatenate(
-                [np.full(m_z, ROW_ZMP, dtype=int), np.full(n_k, ROW_STEP, dtype=int)]
-            ),
-            row_foot=np.concatenate(
-                [np.repeat(np.array(poly_l, dtype=int), per_sample), np.asarray(k_foot, dtype=int)]
-            ),
-            row_normal=np.vstack([normals, *k_n]),
-            step_foot=tuple(free),
+            row_kind=rows.row_kind,
+            row_foot=rows.row_foot,
+            row_normal=row_normal,
+            step_foot=free,
             placed=placed_arr,
-            row_offsets=offsets.astype(int),
+            row_offsets=rows.offsets,
+            polygon_span=pat.polygon_span,
         )
         return WindowQP(
             P=fd.H,
             q=q,
-            G=G,
+            G=Deferred(make_G) if lazy_G else make_G(),
             h=h,
             A=None,
             b=None,
@@ -590,7 +784,48 @@ class FreeStepBuilder:
 
     def rebuild(self, qp: WindowQP, lazy_G: bool | None = None) -> WindowQP:
         """The window ``qp`` built again from its state and its placed feet."""
-        return self.build(qp.t, qp.state, self.placed_of(qp), index=qp.index, name=qp.name)
+        return self.build(
+            qp.t, qp.state, self.placed_of(qp), index=qp.index, name=qp.name, lazy_G=bool(lazy_G)
+        )
+
+
+def free_rows_G(
+    Pzu: np.ndarray,
+    row_sample: np.ndarray,
+    row_normal: np.ndarray,
+    row_var: np.ndarray,
+    steps: tuple[tuple[int, int, int], ...],
+    n: int,
+) -> np.ndarray:
+    """The dense G of a free-step window from its row description.
+
+    ZMP row r on sample k with normal a and free step j (-1: a placed polygon):
+    ``[a_x Pzu_k, a_y Pzu_k, -a_x e_j, -a_y e_j]``; the kinematic rows of step j
+    from step p (-1: placed) follow, ``[0, 0, a_x (e_j - e_p), a_y (e_j - e_p)]``,
+    in the order of ``steps`` ((j, p, c) per step: c rows, the reach polygon's edges).
+    """
+    N = Pzu.shape[0]
+    m = (n - 2 * N) // 2
+    m_z = row_var.shape[0]
+    G = np.zeros((row_normal.shape[0], n))
+    normals = row_normal[:m_z]
+    Pk = Pzu[row_sample]
+    G[:m_z, :N] = normals[:, :1] * Pk
+    G[:m_z, N : 2 * N] = normals[:, 1:] * Pk
+    fr = np.flatnonzero(row_var >= 0)
+    G[fr, 2 * N + row_var[fr]] = -normals[fr, 0]
+    G[fr, 2 * N + m + row_var[fr]] = -normals[fr, 1]
+    r0 = m_z
+    for j, p, c in steps:
+        a = row_normal[r0 : r0 + c]
+        g = G[r0 : r0 + c]
+        g[:, 2 * N + j] = a[:, 0]
+        g[:, 2 * N + m + j] = a[:, 1]
+        if p >= 0:
+            g[:, 2 * N + p] -= a[:, 0]
+            g[:, 2 * N + m + p] -= a[:, 1]
+        r0 += c
+    return G
 
 
 def planned_feet(qp: WindowQP, x: np.ndarray) -> dict[int, np.ndarray]:
