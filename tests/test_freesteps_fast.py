@@ -12,6 +12,7 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 
+from walkqp.backends.walkqp import make_adapter
 from walkqp.mpc.closedloop import rollout
 from walkqp.mpc.freesteps import (
     ROW_STEP,
@@ -255,3 +256,33 @@ def test_build_caches_nothing_that_depends_on_the_feet(reference):
     second = b.build(w.qp.t, w.qp.state, moved)
     assert not np.array_equal(first.h, second.h)
     _same_window(second, reference_build(b, w.qp.t, w.qp.state, moved))
+
+
+def _replay(ad, windows):
+    prev = prev_qp = None
+    out = []
+    for w in windows:
+        o = ad.solve(w.qp, prev, prev_qp)
+        out.append(o)
+        prev, prev_qp = o, w.qp
+    return out
+
+
+@pytest.mark.parametrize("variant", ["guess", "oracle", "floor"])
+def test_structured_solve_is_the_dense_method(reference, variant):
+    """Same x (1e-10), multipliers and working set as the dense Python method, on every
+    window; the accuracy of the refined dense answer (KKT residuals, duality gap < 1e-9)."""
+    from walkqp.bench.metrics import evaluate
+
+    fast = _replay(make_adapter(variant), reference.windows)
+    dense = _replay(make_adapter(variant, {"free_structured": False}), reference.windows)
+    for w, a, b in zip(reference.windows, fast, dense, strict=True):
+        name = w.qp.name
+        assert a.status == b.status == "optimal", (name, a.status, b.status)
+        assert np.max(np.abs(a.x - b.x)) <= 1e-10, name
+        assert np.array_equal(np.sort(a.working_set), np.sort(b.working_set)), name
+        assert (a.iterations, a.active_set_changes) == (b.iterations, b.active_set_changes)
+        scale = max(1.0, float(np.max(np.abs(b.z))))
+        assert np.max(np.abs(a.z - b.z)) <= 1e-7 * scale, name
+        m = evaluate(w.qp, a, reference_x=w.x, settings_profile="high_accuracy")
+        assert m.success and m.duality_gap < 1e-9, (name, m)

@@ -60,6 +60,7 @@ from walkqp.solver import (
     compiled,
     feasible,
     first_iteration,
+    freestruct,
     guessmap,
     solve_active_set,
     solve_equality,
@@ -115,6 +116,8 @@ class HomegrownAdapter:
         self._fixed_ok: dict[int, tuple[np.ndarray, bool]] = {}
         #: the guess from per-pair tables (:mod:`walkqp.solver.guessmap`), else the rule loop
         self.pair_maps = bool(opts.pop("pair_maps", True))
+        #: free-step windows: the first subproblem in their row structure (freestruct)
+        self.free_structured = bool(opts.pop("free_structured", True))
         #: the fused guess's buffers (:func:`walkqp.solver.compiled.guess_scratch`)
         self._scratch = compiled.guess_scratch(0, 0)
         #: the resumed method's (:func:`walkqp.solver.resume.resume_scratch`), and their sizes
@@ -391,18 +394,27 @@ class HomegrownAdapter:
         """
         wall0 = time.perf_counter_ns()
         oracle = self._oracle_set(qp) if self.variant in ("oracle", "floor") else None
+        fast = self.free_structured and getattr(qp.precomputed, "ZL", None) is not None
         if self.variant == "floor":
             t0 = time.perf_counter_ns()
-            sol = solve_equality(
-                qp.q, qp.G, qp.h, qp.A, qp.b, oracle, qp.precomputed.Hinv, self._dep_tol
-            )
+            if fast:
+                fs = freestruct.solve_free_working_set(
+                    qp, oracle, dep_tol=self._dep_tol, check=False
+                )
+                sol = None if fs.code != freestruct.OPTIMAL else (fs.x, fs.lam)
+                refined = True
+            else:
+                sol = solve_equality(
+                    qp.q, qp.G, qp.h, qp.A, qp.b, oracle, qp.precomputed.Hinv, self._dep_tol
+                )
+                refined = False
             if sol is None:
                 t1 = time.perf_counter_ns()
                 return SolveOutcome.failure(
                     "singular", "the reference active set has dependent rows",
                     solve_s=(t1 - t0) * 1e-9, wall_s=(t1 - wall0) * 1e-9,
                 )  # fmt: skip
-            x, zw = _refine(qp, sol[0], oracle)
+            x, zw = (sol[0], sol[1]) if refined else _refine(qp, sol[0], oracle)
             z = np.zeros(qp.n_ineq)
             z[oracle] = sol[1] if zw is None else zw
             t1 = time.perf_counter_ns()
@@ -430,6 +442,49 @@ class HomegrownAdapter:
             rows = oracle
         else:
             rows = np.zeros(0, dtype=np.intp)
+        res = None
+        if fast:
+            # the first subproblem in the row structure; when its set is optimal the
+            # answer is final (refined in the kernel), else the dense method below
+            fs = freestruct.solve_free_working_set(
+                qp, rows, feas_tol=self._feas_tol, dual_tol=self._dual_tol, dep_tol=self._dep_tol
+            )
+            if fs.code == freestruct.OPTIMAL:
+                res = ActiveSetResult(fs.x, None, fs.z, fs.obj, "optimal", rows, 1, 0, 0)
+        kept = rows
+        note = ""
+        if res is None:
+            res, x, z, kept, note = self._free_dense(qp, rows, Hinv, previous_qp, prev_x)
+        else:
+            x, z = res.x, res.z
+        t1 = time.perf_counter_ns()
+        if self.variant == "guess" and prev_ws is None:
+            note = note or "no previous working set: cold start"
+        if len(kept) < len(rows):
+            note = (note + "; " if note else "") + (
+                f"{len(rows) - len(kept)} guessed rows were not active at U0 and were dropped"
+            )
+        return SolveOutcome(
+            x=x, y=res.y, z=z, status=res.status, found=res.status == "optimal",
+            solve_s=(t1 - t0) * 1e-9, build_s=None, wall_s=(time.perf_counter_ns() - wall0) * 1e-9,
+            iterations=res.iterations, active_set_changes=res.added + res.removed,
+            n_active=int(len(res.working_set)), working_set=np.asarray(res.working_set, dtype=int),
+            reason=note,
+        )  # fmt: skip
+
+    def _free_dense(
+        self,
+        qp: WindowQP,
+        rows: np.ndarray,
+        Hinv: np.ndarray,
+        previous_qp: WindowQP | None,
+        prev_x: np.ndarray | None,
+    ) -> tuple[ActiveSetResult, np.ndarray, np.ndarray | None, np.ndarray, str]:
+        """The dense Python method of a free-step window from the guess ``rows``: the first
+        subproblem (:func:`first_iteration`), the feasible point when it is not optimal
+        (:func:`free_feasible_point`, or x_W), the primal method and :func:`_refine`.
+
+        Returns (result, x, z, kept rows, note)."""
         G = qp.G
         res, start = first_iteration(
             qp.q, G, qp.h, qp.A, qp.b, working_set=rows, hess_inv=Hinv,
@@ -454,20 +509,7 @@ class HomegrownAdapter:
             if zw is not None:
                 z = np.zeros(qp.n_ineq)
                 z[ws] = zw
-        t1 = time.perf_counter_ns()
-        if self.variant == "guess" and prev_ws is None:
-            note = note or "no previous working set: cold start"
-        if len(kept) < len(rows):
-            note = (note + "; " if note else "") + (
-                f"{len(rows) - len(kept)} guessed rows were not active at U0 and were dropped"
-            )
-        return SolveOutcome(
-            x=x, y=res.y, z=z, status=res.status, found=res.status == "optimal",
-            solve_s=(t1 - t0) * 1e-9, build_s=None, wall_s=(time.perf_counter_ns() - wall0) * 1e-9,
-            iterations=res.iterations, active_set_changes=res.added + res.removed,
-            n_active=int(len(res.working_set)), working_set=np.asarray(res.working_set, dtype=int),
-            reason=note,
-        )  # fmt: skip
+        return res, x, z, kept, note
 
     def _run(self, qp: WindowQP, x0: np.ndarray, kept: np.ndarray, G: Any):
         """The primal active-set solve from ``x0`` and ``kept``, with the precomputed factors.

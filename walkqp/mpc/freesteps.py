@@ -135,6 +135,11 @@ class FreeStepData:
     chol, chol_inv, Hinv : its lower Cholesky factor L, L^-1 and H^-1.
     Pzu_inv, Pzu_inv_Pzs : for U0 = Pzu^-1 (Z^f - Pzs x_hat) (eq. 14).
     alpha, beta, com_height, gravity : the weights and the model's h and g.
+    ZL : (2, N, n) ``[Pzu 0 0 0] L^-T`` and ``[0 Pzu 0 0] L^-T``: the ZMP of sample k,
+        per axis, as a row in ``u = L' x`` (the structured solve,
+        :mod:`walkqp.solver.freestruct`).
+    FL : (2, m_f + 1, n) the rows ``e_{2N+j}' L^-T`` and ``e_{2N+m_f+j}' L^-T`` of the
+        step positions F^x_j, F^y_j in u, and a zero row m_f (no step).
     """
 
     sampling_id: int
@@ -151,6 +156,8 @@ class FreeStepData:
     beta: float
     com_height: float
     gravity: float
+    ZL: np.ndarray | None = None
+    FL: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -183,6 +190,13 @@ def free_data(
     L = np.linalg.cholesky(H)
     n = H.shape[0]
     Linv = scipy.linalg.solve_triangular(L, np.eye(n), lower=True)
+    N, m = select.shape
+    LinvT = Linv.T
+    Pzu = base.pred.Pzu
+    ZL = np.stack([Pzu @ LinvT[:N], Pzu @ LinvT[N : 2 * N]])
+    FL = np.zeros((2, m + 1, n))
+    FL[0, :m] = LinvT[2 * N : 2 * N + m]
+    FL[1, :m] = LinvT[2 * N + m :]
     return FreeStepData(
         sampling_id=sampling_id,
         intervals=base.intervals,
@@ -198,6 +212,8 @@ def free_data(
         beta=float(beta),
         com_height=base.com_height,
         gravity=base.gravity,
+        ZL=ZL,
+        FL=FL,
     )
 
 
