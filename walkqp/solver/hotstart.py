@@ -391,32 +391,38 @@ def _is_free(qp: WindowQP) -> bool:
 
 
 class _FreeRows:
-    """Row lookups in a free-step layout: (sample, foot, edge) and (step, edge) -> row."""
+    """Row lookups in a free-step layout: (sample, foot, edge) and (step, edge) -> row.
+
+    Reads the layout's arrays through Python lists of the few entries it needs
+    (the guess looks up a handful of rows: numpy's per-element indexing would
+    cost more than the lookups)."""
 
     def __init__(self, lay: Any) -> None:
         self.lay = lay
-        self.N = lay.n_samples
-        m_z = int(lay.rows_per_sample.sum())
-        feet = lay.row_foot[m_z:]
+        self.N = N = lay.n_samples
+        self.times = lay.sample_times.tolist()
+        self.offsets = lay.row_offsets.tolist()
+        self.per_sample = lay.rows_per_sample.tolist()
+        m_z = self.offsets[-1] + self.per_sample[-1] if N else 0
+        feet = lay.row_foot[m_z:].tolist()
         self.steps: dict[int, tuple[int, int]] = {}
         start = m_z
         for f in lay.step_foot:
-            c = int(np.count_nonzero(feet == f))
+            c = feet.count(f)
             self.steps[f] = (start, c)
             start += c
 
     def sample_at(self, t: float) -> int | None:
         """The sample at time t, if the window has one."""
-        times = self.lay.sample_times
-        k = int(np.searchsorted(times, t - _TOL_T))
-        return k if k < self.N and abs(times.item(k) - t) < _TOL_T else None
+        times = self.times
+        k = bisect.bisect_left(times, t - _TOL_T)
+        return k if k < self.N and abs(times[k] - t) < _TOL_T else None
 
     def zmp(self, k: int | None, foot: int, edge: int) -> int | None:
-        lay = self.lay
-        if k is None or edge >= lay.rows_per_sample.item(k):
+        if k is None or edge >= self.per_sample[k]:
             return None
-        s = lay.row_offsets.item(k)
-        return s + edge if lay.row_foot.item(s) == foot else None
+        s = self.offsets[k]
+        return s + edge if self.lay.row_foot.item(s) == foot else None
 
     def step(self, f: int, edge: int) -> int | None:
         s = self.steps.get(f)
@@ -467,27 +473,33 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
                 out.append(candidates[j])
 
     def sample_rows(k: int) -> list[int]:
-        s = int(nl.row_offsets[k])
-        return list(range(s, s + int(nl.rows_per_sample[k])))
+        s = look.offsets[k]
+        return list(range(s, s + look.per_sample[k]))
 
     def same_polygon(kp: int, kn: int) -> bool:
-        return int(pl.sample_polygon[kp]) == int(nl.sample_polygon[kn]) and int(
-            pl.row_foot[pl.row_offsets[kp]]
-        ) == int(nl.row_foot[nl.row_offsets[kn]])
+        return pl.sample_polygon.item(kp) == nl.sample_polygon.item(kn) and pl.row_foot.item(
+            pl.row_offsets.item(kp)
+        ) == nl.row_foot.item(look.offsets[kn])
 
-    zmp_ws = ws[pl.row_kind[ws] == _ROW_ZMP]
-    at_last = int(np.sum(pl.row_sample[zmp_ws] == N_prev - 1))
-    last_poly_prev = int(pl.sample_polygon[N_prev - 1])
-    seen_before = bool(np.any(pl.sample_polygon[: N_prev - 1] == last_poly_prev))
+    wsl = ws.tolist()
+    kind_ws = pl.row_kind[ws].tolist()
+    sample_ws = pl.row_sample[ws].tolist()
+    foot_ws = pl.row_foot[ws].tolist()
+    edge_ws = pl.row_edge[ws].tolist()
+    zmp_i = [i for i, kd in enumerate(kind_ws) if kd == _ROW_ZMP]
+    at_last = sum(1 for i in zmp_i if sample_ws[i] == N_prev - 1)
+    last_poly_prev = pl.sample_polygon.item(N_prev - 1)
+    # a sample before the last on the last polygon (polygon_span: its first sample)
+    seen_before = pl.polygon_span[last_poly_prev][0] < N_prev - 1
     new_steps = [f for f in nl.step_foot if f not in pl.step_foot]
-    for r in ws.tolist():
-        foot, edge = int(pl.row_foot[r]), int(pl.row_edge[r])
-        if pl.row_kind[r] == _ROW_STEP:
+    for i in range(len(wsl)):
+        foot, edge = foot_ws[i], edge_ws[i]
+        if kind_ws[i] == _ROW_STEP:
             rn = look.step(foot, edge)
             if rn is not None:
                 out.append(rn)
             continue
-        k = int(pl.row_sample[r])
+        k = sample_ws[i]
         if k == N_prev - 1 and at_last == 1 and seen_before and same_polygon(k, N_new - 1):
             rn = look.zmp(N_new - 1, foot, edge)  # follows the end of the window
             if rn is not None:
@@ -499,7 +511,7 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
         rn = look.zmp(kn, foot, edge)
         if rn is not None:
             out.append(rn)
-    last_foot = int(nl.row_foot[nl.row_offsets[N_new - 1]])
+    last_foot = nl.row_foot.item(look.offsets[N_new - 1])
 
     def lateral(foot: int, inner: bool) -> np.ndarray:
         side = 1.0 if plan.side[foot] == "left" else -1.0
@@ -507,37 +519,34 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
 
     if new_steps and pl.step_foot:
         g = pl.step_foot[-1]
-        pressed = [
-            r
-            for r in zmp_ws.tolist()
-            if int(pl.row_sample[r]) == N_prev - 1 and int(pl.row_foot[r]) == g
-        ]
+        pressed = [wsl[i] for i in zmp_i if sample_ws[i] == N_prev - 1 and foot_ws[i] == g]
         for f in new_steps:
             rows_f = look.step_rows(f)
             yg, yf = plan.yaw(plan.prev_of[g]), plan.yaw(plan.prev_of[f])
-            for r in ws.tolist():
-                if pl.row_kind[r] == _ROW_STEP and int(pl.row_foot[r]) == g:
+            for i, r in enumerate(wsl):
+                if kind_ws[i] == _ROW_STEP and foot_ws[i] == g:
                     by_normal(rows_f, _mirrored(pl.row_normal[r], yg, yf))
         if pressed and last_foot in new_steps:
             # the previous step turns its inner side to the new one, which is pressed
             # on its inner side at its first sample
             kn = look.sample_at(pl.sample_times.item(N_prev - 1))
-            slid = {look.zmp(kn, g, int(pl.row_edge[r])) for r in pressed}
+            slid = {look.zmp(kn, g, pl.row_edge.item(r)) for r in pressed}
             out = [r for r in out if r not in slid]
-            if kn is not None and int(nl.row_foot[nl.row_offsets[kn]]) == g:
+            if kn is not None and nl.row_foot.item(look.offsets[kn]) == g:
                 by_normal(sample_rows(kn), lateral(g, inner=True))
             by_normal(sample_rows(N_new - 1), lateral(last_foot, inner=True))
     # irregular (tuned on alpha = 10, beta = 2, as the paper's o3 companion): a single
     # support at the end of the preview that has lasted as long as the double support
     # before it is pressed on its outer side at the last sample
-    k0 = int(np.searchsorted(nl.sample_polygon, nl.sample_polygon[N_new - 1]))
+    # the first sample of the last polygon, and of the one before (sample polygons increase)
+    k0 = nl.polygon_span[nl.sample_polygon.item(N_new - 1)][0]
     if (
         last_foot >= 0
         and nl.sample_phase[N_new - 1] != "double"
         and k0 > 0
         and nl.sample_phase[k0 - 1] == "double"
     ):
-        d0 = int(np.searchsorted(nl.sample_polygon, nl.sample_polygon[k0 - 1]))
+        d0 = nl.polygon_span[nl.sample_polygon.item(k0 - 1)][0]
         if N_new - k0 == k0 - d0 and d0 > 0:
             by_normal(sample_rows(N_new - 1), lateral(last_foot, inner=False))
     return _rows(out)
