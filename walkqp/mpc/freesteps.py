@@ -79,7 +79,7 @@ import numpy as np
 import scipy.linalg
 
 from walkqp.mpc.gait import Polygon, Timeline, foot_corners, polygon_from_points
-from walkqp.mpc.lazy import Deferred
+from walkqp.mpc.lazy import Deferred, Template
 from walkqp.mpc.model import Prediction
 from walkqp.mpc.qp import WindowLayout, WindowQP
 from walkqp.mpc.sampling import SamplingScheme
@@ -387,9 +387,6 @@ def small_hull(points: np.ndarray, centre: np.ndarray) -> Polygon:
     return Polygon(normals[order], offsets[order], verts[order], np.asarray(centre, float), 0.0)
 
 
-_ZERO2 = np.zeros(2)
-
-
 @dataclass(frozen=True)
 class RowIndex:
     """The row bookkeeping of a window given the number of edges of each run's polygon.
@@ -411,6 +408,30 @@ class RowIndex:
     row_polygon: np.ndarray
     row_kind: np.ndarray
     row_foot: np.ndarray
+    step_entries: tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _step_entries(
+    row_var: np.ndarray, steps: tuple[tuple[int, int, int], ...], N: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The entries of G in the step columns (:func:`free_rows_G`): flat index, source
+    in the flattened normals, sign; ``steps`` is (j, p, c) per step (p = -1: placed)."""
+    m_f = len(steps)
+    n = 2 * N + 2 * m_f
+    fr = np.flatnonzero(row_var >= 0)
+    flat = [fr * n + 2 * N + row_var[fr], fr * n + 2 * N + m_f + row_var[fr]]
+    src = [2 * fr, 2 * fr + 1]
+    sign = [-np.ones(fr.shape[0]), -np.ones(fr.shape[0])]
+    r0 = row_var.shape[0]
+    for j, p, c in steps:
+        rr = r0 + np.arange(c)
+        cols = [(j, 1.0)] + ([(p, -1.0)] if p >= 0 else [])
+        for col, sg in cols:
+            flat += [rr * n + 2 * N + col, rr * n + 2 * N + m_f + col]
+            src += [2 * rr, 2 * rr + 1]
+            sign += [np.full(c, sg), np.full(c, sg)]
+        r0 += c
+    return np.concatenate(flat), np.concatenate(src), np.concatenate(sign)
 
 
 def row_index(
@@ -419,6 +440,7 @@ def row_index(
     N: int,
     phase: np.ndarray,
     step_layout: tuple[np.ndarray, np.ndarray, np.ndarray],
+    steps: tuple[tuple[int, int, int], ...],
 ) -> RowIndex:
     """The :class:`RowIndex` of ``runs`` whose polygons have ``n_edges`` edges (no loop
     over the samples): sample k of run i has ``n_edges[i]`` rows, edges 0..c-1."""
@@ -434,12 +456,13 @@ def row_index(
     base = np.concatenate(([0], np.cumsum(nrow)[:-1]))
     k_sample, k_foot, k_edge = step_layout
     n_k = k_sample.shape[0]
+    row_var = np.array([r.var for r in runs], dtype=int)[row_run]
     out = RowIndex(
         run_len=run_len,
         per_sample=per_sample,
         offsets=offsets,
         row_sample=row_sample,
-        row_var=np.array([r.var for r in runs], dtype=int)[row_run],
+        row_var=row_var,
         gather=base[row_run] + row_edge,
         all_sample=np.concatenate([row_sample, k_sample]),
         row_edge=np.concatenate([row_edge, k_edge]),
@@ -448,9 +471,11 @@ def row_index(
             [np.full(m_z, ROW_ZMP, dtype=int), np.full(n_k, ROW_STEP, dtype=int)]
         ),
         row_foot=np.concatenate([np.array([r.poly for r in runs], dtype=int)[row_run], k_foot]),
+        step_entries=_step_entries(row_var, steps, N),
     )
-    for v in out.__dict__.values():
-        v.flags.writeable = False  # shared by the windows of a pattern: read-only
+    for v in (*out.__dict__.values(), *out.step_entries):
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False  # shared by the windows of a pattern: read-only
     return out
 
 
@@ -473,6 +498,13 @@ class WindowPattern:
     polygon_span: dict[int, tuple[int, int]] | None = None
     step_layout: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     rows: RowIndex | None = None
+    step_jpc: tuple[tuple[int, int, int], ...] = ()
+    placed_ids: tuple[int, ...] = ()
+    slot: dict[int, int] | None = None
+    ref_a: np.ndarray | None = None
+    ref_b: np.ndarray | None = None
+    hull_rows: dict[tuple[int, ...], RowIndex] | None = None
+    template: Template | None = None
 
 
 class FreeStepBuilder:
@@ -623,10 +655,40 @@ class FreeStepBuilder:
             np.asarray(k_foot, dtype=int),
             np.asarray(k_edge, dtype=int),
         )
+        step_jpc = tuple((st.var, st.prev_var, st.reach.offsets.shape[0]) for st in steps)
         rows = None
         if all(r.kind != RUN_HULL for r in runs):
             n_edges = [self.plan.foot.offsets.shape[0]] * len(runs)
-            rows = row_index(runs, n_edges, N, phase, step_layout)
+            rows = row_index(runs, n_edges, N, phase, step_layout, step_jpc)
+        # runs on one hull: its rows for each number of edges two rectangles can give
+        hull_rows: dict[tuple[int, ...], RowIndex] = {}
+        if rows is None and sum(r.kind == RUN_HULL for r in runs) == 1:
+            c = self.plan.foot.offsets.shape[0]
+            for e in range(c, 2 * c + 1):
+                n_edges = tuple(e if r.kind == RUN_HULL else c for r in runs)
+                hull_rows[n_edges] = row_index(runs, list(n_edges), N, phase, step_layout, step_jpc)
+        placed_sorted = tuple(sorted(placed_ids))
+        slot = {f: i for i, f in enumerate(placed_sorted)}
+        zero = len(placed_sorted)
+        ref_a, ref_b = [], []
+        for r in runs:
+            if r.ref >= 0:
+                ref_a.append(slot[r.ref])
+                ref_b.append(slot[r.ref])
+            elif r.ref == -1:
+                ref_a.append(slot[r.feet[0]])
+                ref_b.append(slot[r.feet[1]])
+            else:
+                ref_a.append(zero)
+                ref_b.append(zero)
+        template = Template(
+            WindowQP,
+            {
+                "P": fd.H, "A": None, "b": None, "sampling_id": fd.sampling_id,
+                "precomputed": fd, "geometry": plan, "structure": None,
+            },
+            ("q", "G", "h", "layout", "index", "t", "state", "name"),
+        )  # fmt: skip
         span: dict[int, tuple[int, int]] = {}
         for k, p in enumerate(phase.tolist()):
             span[p] = (span[p][0], k) if p in span else (k, k)
@@ -645,6 +707,13 @@ class FreeStepBuilder:
             polygon_span=span,
             step_layout=step_layout,
             rows=rows,
+            step_jpc=step_jpc,
+            placed_ids=placed_sorted,
+            slot=slot,
+            ref_a=np.array(ref_a, dtype=np.intp),
+            ref_b=np.array(ref_b, dtype=np.intp),
+            hull_rows=hull_rows,
+            template=template,
         )
         if len(self._patterns) >= 4096:
             del self._patterns[next(iter(self._patterns))]
@@ -686,53 +755,69 @@ class FreeStepBuilder:
         free = pat.free
         m = len(free)
         foot = plan.foot
-        # per run: the polygon's normals and offsets (a table), the reference
-        tab_n, tab_b, ref_l = [], [], []
+        # the placed feet as rows of one array (a zero row last: no foot)
+        fl = [placed[i] for i in pat.placed_ids]
+        Pa = np.array([[f.x, f.y] for f in fl] + [[0.0, 0.0]])
+        slot = pat.slot
+        # per run: the polygon's normals and offsets (a table)
+        tab_n, tab_b = [], []
+        rect: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for run in pat.runs:
-            if run.kind == RUN_HULL:
-                fa, fb = placed[run.other], placed[run.landed]
-                pa, pb = plan.foot_polygon(fa), plan.foot_polygon(fb)
-                pg = small_hull(
-                    np.vstack([pa.vertices, pb.vertices]), (fa.position + fb.position) / 2
-                )
-                tab_n.append(pg.normals)
-                tab_b.append(pg.offsets)
-            elif run.kind == RUN_PLACED:
-                f = placed[run.poly]
-                a = foot.normals @ rotation(f.yaw).T
-                tab_n.append(a)
-                tab_b.append(foot.offsets + a @ f.position)
-            else:
+            if run.kind == RUN_PLACED:
+                ab = rect.get(run.poly)
+                if ab is None:
+                    i = slot[run.poly]
+                    a = foot.normals @ rotation(fl[i].yaw).T
+                    ab = rect[run.poly] = (a, foot.offsets + a @ Pa[i])
+                tab_n.append(ab[0])
+                tab_b.append(ab[1])
+            elif run.kind == RUN_FREE:
                 tab_n.append(run.normals)
                 tab_b.append(foot.offsets)
-            if run.ref >= 0:
-                ref_l.append(placed[run.ref].position)
-            elif run.ref == -1:
-                ref_l.append((placed[run.feet[0]].position + placed[run.feet[1]].position) / 2)
             else:
-                ref_l.append(_ZERO2)
+                ia, ib = slot[run.other], slot[run.landed]
+                pa, pb = plan.foot_polygon(fl[ia]), plan.foot_polygon(fl[ib])
+                pg = small_hull(np.vstack([pa.vertices, pb.vertices]), (Pa[ia] + Pa[ib]) / 2)
+                tab_n.append(pg.normals)
+                tab_b.append(pg.offsets)
         rows = pat.rows
         if rows is None:  # a hull: its number of edges is known now only
-            rows = row_index(pat.runs, [b.shape[0] for b in tab_b], N, pat.phase, pat.step_layout)
+            n_edges = tuple(b.shape[0] for b in tab_b)
+            rows = pat.hull_rows.get(n_edges)
+            if rows is None:
+                rows = row_index(
+                    pat.runs, list(n_edges), N, pat.phase, pat.step_layout, pat.step_jpc
+                )
         gather = rows.gather
-        normals = np.concatenate(tab_n)[gather]
         row_sample = rows.row_sample
-        ref = np.repeat(np.array(ref_l), rows.run_len, axis=0)
+        m_z = row_sample.shape[0]
+        m_all = rows.row_kind.shape[0]
+        row_normal = np.empty((m_all, 2))
+        normals = row_normal[:m_z]
+        np.concatenate(tab_n).take(gather, axis=0, out=normals)
         Z0 = pred.Pzs @ state  # (N, 2)
-        h_z = np.concatenate(tab_b)[gather] - np.einsum("ij,ij->i", normals, Z0[row_sample])
+        h = np.empty(m_all)
+        np.subtract(
+            np.concatenate(tab_b).take(gather),
+            np.einsum("ij,ij->i", normals, Z0[row_sample]),
+            out=h[:m_z],
+        )
         # kinematic rows, step by step (a few steps)
-        k_h, k_n = [], []
+        r0 = m_z
         for st in pat.steps:
+            c = st.reach.offsets.shape[0]
             if st.prev_var >= 0:
-                k_n.append(st.normals)
-                k_h.append(st.reach.offsets.copy())
+                row_normal[r0 : r0 + c] = st.normals
+                h[r0 : r0 + c] = st.reach.offsets
             else:
-                p = placed[st.prev]
-                a = st.reach.normals @ rotation(p.yaw).T
-                k_n.append(a)
-                k_h.append(st.reach.offsets + a @ p.position)
-        h = np.concatenate([h_z, *k_h])
-        # gradient (module docstring)
+                i = slot[st.prev]
+                a = st.reach.normals @ rotation(fl[i].yaw).T
+                row_normal[r0 : r0 + c] = a
+                h[r0 : r0 + c] = st.reach.offsets + a @ Pa[i]
+            r0 += c
+        # gradient (module docstring); the reference: a placed foot's centre ((p + p) / 2
+        # is p), the middle of two, or 0 (a free foot: U_f F)
+        ref = np.repeat((Pa[pat.ref_a] + Pa[pat.ref_b]) / 2, rows.run_len, axis=0)
         n = 2 * N + 2 * m
         q = np.empty(n)
         a_, b_ = fd.alpha, fd.beta
@@ -742,14 +827,8 @@ class FreeStepBuilder:
         qF = -b_ * fd.select.T @ ez  # (m, 2)
         q[:N], q[N : 2 * N] = qU[:, 0], qU[:, 1]
         q[2 * N : 2 * N + m], q[2 * N + m :] = qF[:, 0], qF[:, 1]
-        placed_arr = np.array(
-            [[f.id, f.x, f.y, f.yaw] for f in sorted(placed.values(), key=lambda f: f.id)]
-        )
-        row_normal = np.vstack([normals, *k_n])
-        make_G = partial(
-            free_rows_G, pred.Pzu, row_sample, row_normal, rows.row_var,
-            tuple((st.var, st.prev_var, st.reach.offsets.shape[0]) for st in pat.steps), n,
-        )  # fmt: skip
+        placed_arr = np.array([[f.id, f.x, f.y, f.yaw] for f in fl])
+        make_G = partial(free_rows_G, pred.Pzu, row_sample, row_normal, rows.step_entries, n)
         layout = WindowLayout(
             intervals=d.intervals,
             sample_times=pat.times,
@@ -768,22 +847,17 @@ class FreeStepBuilder:
             row_offsets=rows.offsets,
             polygon_span=pat.polygon_span,
         )
-        return WindowQP(
-            P=fd.H,
-            q=q,
-            G=Deferred(make_G) if lazy_G else make_G(),
-            h=h,
-            A=None,
-            b=None,
-            layout=layout,
-            index=index,
-            t=float(t0),
-            state=state,
-            sampling_id=fd.sampling_id,
-            precomputed=fd,
-            geometry=plan,
-            name=name,
-            structure=None,
+        return pat.template.new(
+            {
+                "q": q,
+                "G": Deferred(make_G) if lazy_G else make_G(),
+                "h": h,
+                "layout": layout,
+                "index": index,
+                "t": float(t0),
+                "state": state,
+                "name": name,
+            }
         )
 
     def placed_of(self, qp: WindowQP) -> dict[int, Foot]:
@@ -809,38 +883,28 @@ def free_rows_G(
     Pzu: np.ndarray,
     row_sample: np.ndarray,
     row_normal: np.ndarray,
-    row_var: np.ndarray,
-    steps: tuple[tuple[int, int, int], ...],
+    step_entries: tuple[np.ndarray, np.ndarray, np.ndarray],
     n: int,
 ) -> np.ndarray:
     """The dense G of a free-step window from its row description.
 
     ZMP row r on sample k with normal a and free step j (-1: a placed polygon):
     ``[a_x Pzu_k, a_y Pzu_k, -a_x e_j, -a_y e_j]``; the kinematic rows of step j
-    from step p (-1: placed) follow, ``[0, 0, a_x (e_j - e_p), a_y (e_j - e_p)]``,
-    in the order of ``steps`` ((j, p, c) per step: c rows, the reach polygon's edges).
+    from step p (-1: placed) follow, ``[0, 0, a_x (e_j - e_p), a_y (e_j - e_p)]``.
+    ``step_entries`` (:attr:`RowIndex.step_entries`): the flat index in G of each
+    entry in a step column, the flat index of its normal component in
+    ``row_normal`` and its sign.
     """
     N = Pzu.shape[0]
-    m = (n - 2 * N) // 2
-    m_z = row_var.shape[0]
+    m_z = row_sample.shape[0]
     G = np.zeros((row_normal.shape[0], n))
     normals = row_normal[:m_z]
-    Pk = Pzu[row_sample]
-    G[:m_z, :N] = normals[:, :1] * Pk
-    G[:m_z, N : 2 * N] = normals[:, 1:] * Pk
-    fr = np.flatnonzero(row_var >= 0)
-    G[fr, 2 * N + row_var[fr]] = -normals[fr, 0]
-    G[fr, 2 * N + m + row_var[fr]] = -normals[fr, 1]
-    r0 = m_z
-    for j, p, c in steps:
-        a = row_normal[r0 : r0 + c]
-        g = G[r0 : r0 + c]
-        g[:, 2 * N + j] = a[:, 0]
-        g[:, 2 * N + m + j] = a[:, 1]
-        if p >= 0:
-            g[:, 2 * N + p] -= a[:, 0]
-            g[:, 2 * N + m + p] -= a[:, 1]
-        r0 += c
+    # the U blocks of the ZMP rows written by the two products (no temporaries)
+    Pk = Pzu.take(row_sample, axis=0)
+    np.multiply(normals[:, :1], Pk, out=G[:m_z, :N])
+    np.multiply(normals[:, 1:], Pk, out=G[:m_z, N : 2 * N])
+    flat, src, sign = step_entries
+    G.reshape(-1)[flat] = sign * row_normal.reshape(-1)[src]
     return G
 
 
