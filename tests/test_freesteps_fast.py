@@ -7,6 +7,7 @@ with the dense Python method on the same windows.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 
 import numpy as np
@@ -286,3 +287,61 @@ def test_structured_solve_is_the_dense_method(reference, variant):
         assert np.max(np.abs(a.z - b.z)) <= 1e-7 * scale, name
         m = evaluate(w.qp, a, reference_x=w.x, settings_profile="high_accuracy")
         assert m.success and m.duality_gap < 1e-9, (name, m)
+
+
+def test_guess_on_lazy_windows_never_forms_G(reference):
+    """walkqp's path: a window built with lazy_G is solved without its dense G when the
+    guess is optimal (the structured kernel reads the layout), with the same answer."""
+    b = reference.builder
+    ad = make_adapter("guess")
+    prev = prev_qp = None
+    formed = 0
+    for w in reference.windows[:80]:
+        qp = b.rebuild(w.qp, lazy_G=True)
+        out = ad.solve(qp, prev, prev_qp)
+        assert out.found and np.max(np.abs(out.x - w.x)) <= 1e-8, qp.name
+        formed += is_built(qp, "G")
+        prev, prev_qp = out, qp
+    assert formed <= 2  # the first window (no previous set: the cold dense method)
+
+
+def test_kernel_verdicts_on_wrong_sets(reference):
+    """A missing active row: x_W infeasible; an extra inactive row: a negative
+    multiplier or infeasible; the optimal set: optimal; each as first_iteration says."""
+    from walkqp.solver import first_iteration
+    from walkqp.solver.freestruct import INFEASIBLE, NEGATIVE, OPTIMAL, solve_free_working_set
+
+    seen = set()
+    for w in reference.windows[5::25]:
+        qp, act = w.qp, np.sort(np.asarray(w.active, dtype=np.intp))
+        assert solve_free_working_set(qp, act).code == OPTIMAL
+        slack = qp.h - qp.G @ w.x
+        slack[act] = np.inf
+        near = np.argsort(slack)[:4]  # the inactive rows closest to active
+        for W in (act[1:], *(np.union1d(act, [int(r)]) for r in near)):
+            fs = solve_free_working_set(qp, W)
+            res, start = first_iteration(
+                qp.q, qp.G, qp.h, working_set=W, hess_inv=qp.precomputed.Hinv
+            )
+            assert fs.code != OPTIMAL and res is None
+            assert (fs.code == NEGATIVE) == (start is not None), qp.name
+            if start is not None:
+                assert np.max(np.abs(fs.x - start)) <= 1e-9
+            seen.add(fs.code)
+    assert seen == {INFEASIBLE, NEGATIVE}
+
+
+def test_wrong_guess_falls_back_to_the_dense_method(reference):
+    """A previous working set missing a row: the guess is not optimal, the structured
+    kernel hands over to the dense method, which still reaches the reference."""
+    ad = make_adapter("guess")
+    n_changed = 0
+    for i in range(10, len(reference.windows), 37):
+        w0, w1 = reference.windows[i - 1], reference.windows[i]
+        prev = ad.solve(w0.qp, None, None)
+        bad = dataclasses.replace(prev, working_set=prev.working_set[1:])
+        out = ad.solve(w1.qp, bad, w0.qp)
+        assert out.found and np.max(np.abs(out.x - w1.x)) <= 1e-8, w1.qp.name
+        assert set(out.working_set.tolist()) == set(w1.active.tolist())
+        n_changed += out.active_set_changes > 0
+    assert n_changed >= 3
