@@ -345,3 +345,17 @@ def test_wrong_guess_falls_back_to_the_dense_method(reference):
         assert set(out.working_set.tolist()) == set(w1.active.tolist())
         n_changed += out.active_set_changes > 0
     assert n_changed >= 3
+
+
+def test_row_description_gives_G_x(reference):
+    """The rows as the kernel reads them (ZMP flag, normal, sample, steps j+ / j-) give
+    the dense G's products at any x."""
+    from walkqp.solver.freestruct import free_rows, row_products
+
+    rng = np.random.default_rng(5)
+    for w in reference.windows[::11]:
+        x = rng.normal(size=w.qp.n_vars)
+        gx = w.qp.G @ x
+        assert np.max(np.abs(row_products(w.qp, free_rows(w.qp), x) - gx)) <= 1e-12 * max(
+            1.0, float(np.max(np.abs(gx)))
+        )

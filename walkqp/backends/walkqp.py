@@ -377,20 +377,28 @@ class HomegrownAdapter:
     def _solve_free(
         self, qp: WindowQP, previous: SolveOutcome | None, previous_qp: WindowQP | None
     ) -> SolveOutcome:
-        """A free-footstep window (:mod:`walkqp.mpc.freesteps`): the dense Python method.
+        """A free-footstep window (:mod:`walkqp.mpc.freesteps`): structured first subproblem,
+        the dense Python method only when the guessed set is not optimal.
 
-        Its 2N + 2 m_f variables have no 2N structure for the compiled path: the
-        guess is :func:`walkqp.solver.hotstart.guess_free_steps` (the sliding
-        guess with the step rows), the first subproblem and the primal method run
-        on the dense G with the window's own H^-1, L and L^-1 (``qp.precomputed``),
-        and the feasible point is :func:`walkqp.solver.hotstart.free_feasible_point`
-        (the previous step plan, the ZMP at the feet, eq. 14).
-        Timed as the other
-        variants: the guess, the first subproblem and, when it is not optimal, the
-        feasible point and the rest of the method.  ``floor``: the equality solve on
-        the true active set only.  The solution is refined once on its working set
-        (:func:`_refine`): the multipliers of these windows reach 1e4, so the
-        active rows must hold to ~1e-14 for the duality gap to meet 1e-9.
+        The guess is :func:`walkqp.solver.hotstart.guess_free_steps` (the sliding
+        guess with the step rows).  Its first subproblem runs in the window's row
+        structure (:func:`walkqp.solver.freestruct.solve_free_working_set`: the
+        working rows of ``C L^-T`` from per-sequence tables, O(n) a row, every row
+        checked through ``Pzu``; the dense G is never read, so a window built with
+        ``lazy_G`` never forms it), with the tolerances of :func:`first_iteration`;
+        when it is optimal the answer is final (one iteration, no change), refined
+        once on the same factor.  Otherwise the dense method runs from the guess
+        (:meth:`_free_dense`: :func:`first_iteration` on the dense G with the
+        window's H^-1, x_W or :func:`walkqp.solver.hotstart.free_feasible_point`
+        as the start, the primal method, :func:`_refine`), so statuses, working
+        sets and results are those of the dense method.  Setting
+        ``free_structured = False`` runs the dense method on every window.
+        Timed as the other variants: the guess, the first subproblem and, when
+        it is not optimal, the rest.  ``oracle``: the same on the true active set;
+        ``floor``: the bare equality solve on it (the kernel without its tests),
+        refined.  The refinement keeps the active rows to rounding: the
+        multipliers of these windows reach 1e4, so they must hold to ~1e-14 for
+        the duality gap to meet 1e-9.
         """
         wall0 = time.perf_counter_ns()
         oracle = self._oracle_set(qp) if self.variant in ("oracle", "floor") else None

@@ -14,7 +14,10 @@ full ``(P, q, G, h)`` of eq. (12)-(13) (``"dense"``: G gathered from the
 per-sequence row table); the home-grown solver reads its constraints through
 ``qp.structure`` (``G = E Pzu``, :class:`walkqp.solver.sampled.SampledRows`)
 and needs q, h and the structure only (``"structured"``: the same build with
-G deferred, and never built).  A backend handed another form of the window
+G deferred, and never built).  A free-footstep window
+(:class:`walkqp.mpc.freesteps.FreeStepBuilder`) is the same: its structured
+build defers G (``lazy_G``), which walkqp's structured kernel
+(:mod:`walkqp.solver.freestruct`) never reads; the dense build forms it.  A backend handed another form of the window
 (``sparse``, ``partial:M``: :mod:`walkqp.mpc.forms`) consumes that form, whose
 build from the new state is :meth:`walkqp.mpc.forms.FormBuilder.rebuild`:
 its path is the formulation's name.

@@ -66,6 +66,22 @@ kinematic row, the first sample of its step), ``row_edge``; ``step_foot``
 gives the foot id of each step variable and ``placed`` the feet on the
 ground.  Only the ``constant`` sampling scheme is supported (the scenario
 checks it).
+
+The build (:meth:`FreeStepBuilder.build`) is split by what each part depends
+on.  The timing (which feet are on the ground at t0: ``t_land <= t0``) fixes
+the window's *pattern* (:meth:`FreeStepBuilder.pattern`, cached by t0 and
+the placed ids, all found by ``precompute_all`` before the loop): the runs of
+samples on one support, the free steps and U_f with the Hessian's factors,
+the rotated normals of the free feet (their yaws are planned), the row index
+(sample, edge, polygon, foot and kind of every row, for each edge count a
+hull can have) and the layout of the kinematic rows.  Per window, with no
+loop over the samples, only what depends on the state and on where the
+placed feet are: their rotated rectangles ``b + a . f`` (and the hull of a
+double support on two placed feet), the kinematic offsets from a placed
+foot, h, q and the ZMP reference.  Nothing that depends on the state or on
+the feet's positions is kept from one build to the next.  G is formed from
+the row description (:func:`free_rows_G`), or deferred (``lazy_G``) for a
+solver that reads the rows from the layout.
 """
 
 from __future__ import annotations
