@@ -257,6 +257,10 @@ class FreeStepPlan:
         for p in range(len(ph) - 1):
             if ph[p].kind != "double" and ph[p + 1].kind == "double":
                 self.prev_of[max(ph[p + 1].feet)] = ph[p].feet[0]
+        #: prev_of as an array by foot id (-1: no foot before), for compiled readers
+        self.prev_array = np.full(max(self.side) + 1, -1, dtype=np.int64)
+        for f, p in self.prev_of.items():
+            self.prev_array[f] = p
 
     def yaw(self, foot: int) -> float:
         """theta_f = yaw_rate_ref * (landing time of f): fixed before any QP."""

@@ -114,17 +114,15 @@ def _free_first(
     q,
     h,
     Linv,
-    ZLx,
-    ZLy,
-    FLx,
-    FLy,
+    ZL,
+    FL,
     Pzu,
     kind,
     foot,
     sample,
     nrm,
     steps,
-    prev_var,
+    prev_of,
     W,
     feas_tol,
     dual_tol,
@@ -134,12 +132,20 @@ def _free_first(
 ):  # noqa: ANN001, ANN202
     """The kernel of :func:`solve_free_working_set` (module docstring), compiled.
 
-    Returns (code, x, lambda, g = G x - h before the refinement)."""
+    ``prev_of[f]``: the foot that foot f steps from (-1: none).  Returns (code, x,
+    lambda, z, objective)."""
     n = q.shape[0]
     m = h.shape[0]
     k = W.shape[0]
     N = Pzu.shape[0]
     m_f = steps.shape[0]
+    ZLx, ZLy, FLx, FLy = ZL[0], ZL[1], FL[0], FL[1]
+    prev_var = np.full(m_f + 1, m_f, np.int64)
+    for j in range(m_f):
+        p = prev_of[steps[j]]
+        for i in range(m_f):
+            if steps[i] == p:
+                prev_var[j] = i
     # each row's steps j+ / j- (m_f: none) and its ZMP flag
     plus = np.empty(m, np.int64)
     minus = np.empty(m, np.int64)
@@ -189,8 +195,9 @@ def _free_first(
     lam = np.empty(k)
     x = np.zeros(n)
     g = np.empty(m)
+    z = np.zeros(m)
     if not _cholesky(S, k, thr):
-        return SINGULAR, x, lam, g
+        return SINGULAR, x, lam, z, np.nan
     mu = t.copy()
     _chol_solve(S, k, mu)
     u = -w
@@ -203,17 +210,17 @@ def _free_first(
     if check:
         for r in range(m):
             if not g[r] <= feas_tol:  # a row blocks the first step (or x is not finite)
-                return INFEASIBLE, x, lam, g
+                return INFEASIBLE, x, lam, z, np.nan
         for i in range(k):
             if not g[W[i]] >= -feas_tol:
-                return INFEASIBLE, x, lam, g
+                return INFEASIBLE, x, lam, z, np.nan
         if k:
             neg, big = 0.0, 1.0
             for i in range(k):
                 neg = max(neg, -lam[i])
                 big = max(big, abs(lam[i]))
             if neg > 0.0 and neg > dual_tol * big:
-                return NEGATIVE, x, lam, g
+                return NEGATIVE, x, lam, z, np.nan
     if refine and k:
         delta = np.empty(k)
         for i in range(k):
@@ -224,7 +231,15 @@ def _free_first(
             for c in range(n):
                 u[c] += M[i, c] * delta[i]
         _lt_product(Linv, u, x)
-    return OPTIMAL, x, lam, g
+    # z on the working rows (a multiplier within dual_tol of 0 is 0 when checked);
+    # 1/2 x'Px + q'x = 1/2 (q'x - lambda'd) with P x = -q - C'lambda and C x = d
+    obj = 0.0
+    for c in range(n):
+        obj += q[c] * x[c]
+    for i in range(k):
+        obj -= lam[i] * h[W[i]]
+        z[W[i]] = max(lam[i], 0.0) if check else lam[i]
+    return OPTIMAL, x, lam, z, 0.5 * obj
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
@@ -295,35 +310,21 @@ def solve_free_working_set(
     """
     W = np.asarray(working_set, dtype=np.intp).reshape(-1)
     m = qp.h.shape[0]
-    wl = W.tolist()
-    if wl and (min(wl) < 0 or max(wl) >= m):
-        raise ValueError(f"working_set index out of range [0, {m})")
-    n = qp.q.shape[0]
-    if len(wl) > n:
-        return FreeSolve(SINGULAR, None, None)
+    if W.shape[0]:
+        wl = W.tolist()
+        if min(wl) < 0 or max(wl) >= m:
+            raise ValueError(f"working_set index out of range [0, {m})")
+        if len(wl) > qp.q.shape[0]:
+            return FreeSolve(SINGULAR, None, None)
     d = qp.precomputed
     lay = qp.layout
-    steps = lay.step_foot
-    m_f = len(steps)
-    prev_var = np.full(m_f + 1, m_f, dtype=np.int64)
-    prev_of = qp.geometry.prev_of
-    for j, f in enumerate(steps):
-        p = prev_of.get(f)
-        if p in steps:
-            prev_var[j] = steps.index(p)
-    code, x, lam, _g = _free_first(
-        qp.q, qp.h, d.chol_inv, d.ZL[0], d.ZL[1], d.FL[0], d.FL[1], d.pred.Pzu,
-        lay.row_kind, lay.row_foot, lay.row_sample, lay.row_normal,
-        np.asarray(steps, dtype=np.int64), prev_var, W, feas_tol, dual_tol, threshold(dep_tol),
-        check, refine,
+    code, x, lam, z, obj = _free_first(
+        qp.q, qp.h, d.chol_inv, d.ZL, d.FL, d.pred.Pzu, lay.row_kind, lay.row_foot,
+        lay.row_sample, lay.row_normal, np.array(lay.step_foot, dtype=np.int64),
+        qp.geometry.prev_array, W, feas_tol, dual_tol, threshold(dep_tol), check, refine,
     )  # fmt: skip
     if code == SINGULAR:
         return FreeSolve(SINGULAR, None, None)
     if code != OPTIMAL:
         return FreeSolve(code, x, lam)
-    dW = qp.h[W]
-    z = np.zeros(m)
-    if wl:
-        z[W] = np.maximum(lam, 0.0) if check else lam
-    obj = 0.5 * float(qp.q @ x - lam @ dW) if wl else 0.5 * float(qp.q @ x)
     return FreeSolve(OPTIMAL, x, lam, z, obj)
