@@ -185,8 +185,14 @@ _LAYOUT = (
 
 
 def _same_window(a: WindowQP, b: WindowQP) -> None:
-    for f in ("P", "q", "G", "h"):
+    """P, G and the layout the same numbers; q and h (sums of products, which the
+    compiled pass adds in another order than BLAS) the same to rounding."""
+    for f in ("P", "G"):
         assert np.array_equal(getattr(a, f), getattr(b, f)), (a.name, f)
+    for f in ("q", "h"):
+        u, v = getattr(a, f), getattr(b, f)
+        assert u.shape == v.shape, (a.name, f)
+        assert np.max(np.abs(u - v)) <= 1e-13 * max(1.0, float(np.max(np.abs(v)))), (a.name, f)
     for f in _LAYOUT:
         assert np.array_equal(getattr(a.layout, f), getattr(b.layout, f)), (a.name, f)
     la, lb = a.layout, b.layout

@@ -94,6 +94,7 @@ from functools import partial
 import numpy as np
 import scipy.linalg
 
+from walkqp.mpc.freekernel import window_numbers
 from walkqp.mpc.gait import Polygon, Timeline, foot_corners, polygon_from_points
 from walkqp.mpc.lazy import Deferred, Template
 from walkqp.mpc.model import Prediction
@@ -525,6 +526,7 @@ class WindowPattern:
     ref_b: np.ndarray | None = None
     hull_rows: dict[tuple[int, ...], RowIndex] | None = None
     template: Template | None = None
+    sample_var: np.ndarray | None = None
 
 
 class FreeStepBuilder:
@@ -734,6 +736,7 @@ class FreeStepBuilder:
             ref_b=np.array(ref_b, dtype=np.intp),
             hull_rows=hull_rows,
             template=template,
+            sample_var=np.array([var.get(rf, -1) for _p, rf, _o in supports], dtype=np.int64),
         )
         if len(self._patterns) >= 4096:
             del self._patterns[next(iter(self._patterns))]
@@ -813,15 +816,15 @@ class FreeStepBuilder:
         m_z = row_sample.shape[0]
         m_all = rows.row_kind.shape[0]
         row_normal = np.empty((m_all, 2))
-        normals = row_normal[:m_z]
-        np.concatenate(tab_n).take(gather, axis=0, out=normals)
-        Z0 = pred.Pzs @ state  # (N, 2)
         h = np.empty(m_all)
-        np.subtract(
-            np.concatenate(tab_b).take(gather),
-            np.einsum("ij,ij->i", normals, Z0[row_sample]),
-            out=h[:m_z],
-        )
+        n = 2 * N + 2 * m
+        q = np.empty(n)
+        # h of the ZMP rows, their normals and q (module docstring), one compiled pass
+        window_numbers(
+            pred.Pzs, pred.Pvs, pred.Pvu, pred.Pzu, state, pat.vref, pat.sample_var, m,
+            fd.alpha, fd.beta, np.concatenate(tab_n), np.concatenate(tab_b), gather,
+            row_sample, Pa, pat.ref_a, pat.ref_b, rows.run_len, row_normal, h, q,
+        )  # fmt: skip
         # kinematic rows, step by step (a few steps)
         r0 = m_z
         for st in pat.steps:
@@ -835,18 +838,6 @@ class FreeStepBuilder:
                 row_normal[r0 : r0 + c] = a
                 h[r0 : r0 + c] = st.reach.offsets + a @ Pa[i]
             r0 += c
-        # gradient (module docstring); the reference: a placed foot's centre ((p + p) / 2
-        # is p), the middle of two, or 0 (a free foot: U_f F)
-        ref = np.repeat((Pa[pat.ref_a] + Pa[pat.ref_b]) / 2, rows.run_len, axis=0)
-        n = 2 * N + 2 * m
-        q = np.empty(n)
-        a_, b_ = fd.alpha, fd.beta
-        ev = pred.Pvs @ state - pat.vref
-        ez = Z0 - ref
-        qU = a_ * pred.Pvu.T @ ev + b_ * pred.Pzu.T @ ez  # (N, 2)
-        qF = -b_ * fd.select.T @ ez  # (m, 2)
-        q[:N], q[N : 2 * N] = qU[:, 0], qU[:, 1]
-        q[2 * N : 2 * N + m], q[2 * N + m :] = qF[:, 0], qF[:, 1]
         placed_arr = np.array([[f.id, f.x, f.y, f.yaw] for f in fl])
         make_G = partial(free_rows_G, pred.Pzu, row_sample, row_normal, rows.step_entries, n)
         layout = WindowLayout(

@@ -1,0 +1,95 @@
+r"""The state-dependent numbers of a free-step window in one compiled pass.
+
+:meth:`walkqp.mpc.freesteps.FreeStepBuilder.build` finds the per-window
+polygons (the placed feet's rotated rectangles, a hull) with numpy; this
+kernel then computes, per axis a (module docstring of
+:mod:`walkqp.mpc.freesteps`),
+
+    Z0 = Pzs x_hat                       (N, 2)   the ZMP of the free response
+    ref_k = (f_a(k) + f_b(k)) / 2        the reference: a placed foot's centre
+                                         (a = b), the middle of two, or 0
+    h_r = b_r - a_r . Z0_{k_r}           the ZMP rows (eq. 5 about the state)
+    q_U = alpha Pvu'(Pvs x_hat - V_ref) + beta Pzu'(Z0 - ref)
+    q_F = -beta U_f'(Z0 - ref)
+
+with the same products as the numpy expressions they replace (sums in the
+order of the samples; the results agree with them to rounding), and gathers
+each ZMP row's normal and offset from the table of the window's polygons.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def window_numbers(
+    Pzs: np.ndarray,
+    Pvs: np.ndarray,
+    Pvu: np.ndarray,
+    Pzu: np.ndarray,
+    state: np.ndarray,
+    vref: np.ndarray,
+    sample_var: np.ndarray,
+    m_f: int,
+    alpha: float,
+    beta: float,
+    tab_n: np.ndarray,
+    tab_b: np.ndarray,
+    gather: np.ndarray,
+    row_sample: np.ndarray,
+    Pa: np.ndarray,
+    ref_a: np.ndarray,
+    ref_b: np.ndarray,
+    run_len: np.ndarray,
+    normals: np.ndarray,
+    h: np.ndarray,
+    q: np.ndarray,
+) -> None:
+    """Fill ``normals`` (m_z, 2), ``h[:m_z]`` and ``q`` (module docstring).
+
+    ``sample_var[k]``: the free step of sample k's reference (U_f), -1 for none;
+    ``tab_n``/``tab_b``: the polygons' normals and offsets, run by run;
+    ``Pa``: the placed feet's centres (a zero row last), ``ref_a``/``ref_b`` per run.
+    """
+    N = Pzs.shape[0]
+    Z0 = np.empty((N, 2))
+    ez = np.empty((N, 2))
+    ev = np.empty((N, 2))
+    k = 0
+    for i in range(run_len.shape[0]):
+        rx = (Pa[ref_a[i], 0] + Pa[ref_b[i], 0]) / 2
+        ry = (Pa[ref_a[i], 1] + Pa[ref_b[i], 1]) / 2
+        for _ in range(run_len[i]):
+            for a in range(2):
+                z = Pzs[k, 0] * state[0, a] + Pzs[k, 1] * state[1, a] + Pzs[k, 2] * state[2, a]
+                v = Pvs[k, 0] * state[0, a] + Pvs[k, 1] * state[1, a] + Pvs[k, 2] * state[2, a]
+                Z0[k, a] = z
+                ev[k, a] = v - vref[k, a]
+            ez[k, 0] = Z0[k, 0] - rx
+            ez[k, 1] = Z0[k, 1] - ry
+            k += 1
+    for r in range(gather.shape[0]):
+        g = gather[r]
+        ks = row_sample[r]
+        nx, ny = tab_n[g, 0], tab_n[g, 1]
+        normals[r, 0] = nx
+        normals[r, 1] = ny
+        h[r] = tab_b[g] - (nx * Z0[ks, 0] + ny * Z0[ks, 1])
+    for a in range(2):
+        for j in range(N):
+            sv = 0.0
+            sz = 0.0
+            for i in range(j, N):  # Pvu, Pzu lower triangular
+                sv += Pvu[i, j] * ev[i, a]
+                sz += Pzu[i, j] * ez[i, a]
+            q[a * N + j] = alpha * sv + beta * sz
+        for j in range(m_f):
+            q[2 * N + a * m_f + j] = 0.0
+        for i in range(N):
+            j = sample_var[i]
+            if j >= 0:
+                q[2 * N + a * m_f + j] += ez[i, a]
+        for j in range(m_f):
+            q[2 * N + a * m_f + j] *= -beta
