@@ -258,6 +258,10 @@ class FreeStepPlan:
         for p in range(len(ph) - 1):
             if ph[p].kind != "double" and ph[p + 1].kind == "double":
                 self.prev_of[max(ph[p + 1].feet)] = ph[p].feet[0]
+        #: the yaw each foot lands at when the walk follows the plan (the initial feet: 0)
+        self.planned_yaw = {
+            f.index: (0.0 if f.t_start <= 0.0 else self.yaw(f.index)) for f in timeline.feet
+        }
         #: prev_of as an array by foot id (-1: no foot before), for compiled readers
         self.prev_array = np.full(max(self.side) + 1, -1, dtype=np.int64)
         for f, p in self.prev_of.items():
@@ -604,6 +608,7 @@ class FreeStepBuilder:
         if pat is not None:
             return pat
         plan = self.plan
+        planned = plan.planned_yaw
         sid = self.scheme.sequence(t0)[0]
         d = self.data(sid)
         N = d.N
@@ -641,7 +646,8 @@ class FreeStepBuilder:
             if poly == -1:
                 kind, a = RUN_HULL, None
             elif poly in placed_ids:
-                kind, a = RUN_PLACED, None
+                # the rectangle at the foot's planned yaw (used when it landed at that yaw)
+                kind, a = RUN_PLACED, self.plan.foot.normals @ rotation(planned[poly]).T
             else:
                 kind, a = RUN_FREE, self.plan.foot.normals @ rotation(plan.yaw(poly)).T
             ref = -2 if rf in var else rf
@@ -666,7 +672,7 @@ class FreeStepBuilder:
             K = plan.reach[plan.side[f]]
             if p not in placed_ids and p not in var:
                 raise ValueError(f"t0={t0}: foot {f} steps from foot {p}, neither placed nor free")
-            a = None if p in placed_ids else K.normals @ rotation(plan.yaw(p)).T
+            a = K.normals @ rotation(planned[p] if p in placed_ids else plan.yaw(p)).T
             steps.append(StepRows(j, f, p, var.get(p, -1), K, a))
             c = K.normals.shape[0]
             k_sample += [int(np.argmax(select[:, j]))] * c
@@ -768,6 +774,7 @@ class FreeStepBuilder:
         the layout and never forms it).
         """
         plan = self.plan
+        planned = plan.planned_yaw
         placed = plan.initial_feet() if placed is None else dict(placed)
         state = np.array(state, dtype=float)
         if state.shape != (3, 2):
@@ -790,7 +797,8 @@ class FreeStepBuilder:
                 ab = rect.get(run.poly)
                 if ab is None:
                     i = slot[run.poly]
-                    a = foot.normals @ rotation(fl[i].yaw).T
+                    f = fl[i]
+                    a = run.normals if f.yaw == planned[f.id] else foot.normals @ rotation(f.yaw).T
                     ab = rect[run.poly] = (a, foot.offsets + a @ Pa[i])
                 tab_n.append(ab[0])
                 tab_b.append(ab[1])
@@ -834,7 +842,8 @@ class FreeStepBuilder:
                 h[r0 : r0 + c] = st.reach.offsets
             else:
                 i = slot[st.prev]
-                a = st.reach.normals @ rotation(fl[i].yaw).T
+                yaw = fl[i].yaw
+                a = st.normals if yaw == planned[st.prev] else st.reach.normals @ rotation(yaw).T
                 row_normal[r0 : r0 + c] = a
                 h[r0 : r0 + c] = st.reach.offsets + a @ Pa[i]
             r0 += c
