@@ -378,7 +378,7 @@ def small_hull(points: np.ndarray, centre: np.ndarray) -> Polygon:
     collinear filter, the normals, the offsets and the order of the edges (from
     the one whose normal is closest to +x) are those of ``polygon_from_points``,
     computed from the same vertex pairs, so the rows are the same numbers.  Two
-    feet make 8 points: Qhull's set-up costs ~0.35 ms, this ~30 us.
+    feet make 8 points: Qhull's set-up costs ~0.35 ms, this ~20 us.
     """
     pts = sorted(map(tuple, points.tolist()))
     lower: list[tuple[float, float]] = []
@@ -399,17 +399,25 @@ def small_hull(points: np.ndarray, centre: np.ndarray) -> Polygon:
         cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
         if abs(cross) > 1e-12:
             keep.append(b)
-    verts = np.array(keep)
-    edges = np.roll(verts, -1, axis=0) - verts
-    normals = np.column_stack([edges[:, 1], -edges[:, 0]])
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    offsets = np.einsum("ij,ij->i", normals, verts)
-    rel = np.mod(np.arctan2(normals[:, 1], normals[:, 0]) + math.pi, 2 * math.pi)
-    rel -= math.pi
-    p = len(verts)
-    first = min(range(p), key=lambda j: (round(abs(float(rel[j])), 9), bool(rel[j] < 0)))
-    order = (np.arange(p) + first) % p
-    return Polygon(normals[order], offsets[order], verts[order], np.asarray(centre, float), 0.0)
+    # in Python floats, the operations of polygon_from_points in its order: the edge
+    # normal (dy, -dx) over sqrt(dy^2 + dx^2), the offset n . v, the angle from +x
+    p = len(keep)
+    nrm, off, rel = [], [], []
+    for i in range(p):
+        v, w = keep[i], keep[(i + 1) % p]
+        ex, ey = w[0] - v[0], w[1] - v[1]
+        nx, ny = ey, -ex
+        norm = math.sqrt(nx * nx + ny * ny)
+        nx, ny = nx / norm, ny / norm
+        nrm.append((nx, ny))
+        off.append(nx * v[0] + ny * v[1])
+        rel.append((math.atan2(ny, nx) + math.pi) % (2 * math.pi) - math.pi)
+    first = min(range(p), key=lambda j: (round(abs(rel[j]), 9), rel[j] < 0))
+    order = [(j + first) % p for j in range(p)]
+    normals = np.array([nrm[j] for j in order])
+    offsets = np.array([off[j] for j in order])
+    verts = np.array([keep[j] for j in order])
+    return Polygon(normals, offsets, verts, np.asarray(centre, float), 0.0)
 
 
 @dataclass(frozen=True)
@@ -807,8 +815,15 @@ class FreeStepBuilder:
                 tab_b.append(foot.offsets)
             else:
                 ia, ib = slot[run.other], slot[run.landed]
-                pa, pb = plan.foot_polygon(fl[ia]), plan.foot_polygon(fl[ib])
-                pg = small_hull(np.vstack([pa.vertices, pb.vertices]), (Pa[ia] + Pa[ib]) / 2)
+                fa, fb = fl[ia], fl[ib]
+                # the corners of both rectangles, as FreeStepPlan.foot_polygon places them
+                corners = np.vstack(
+                    [
+                        foot.vertices @ rotation(fa.yaw).T + fa.position,
+                        foot.vertices @ rotation(fb.yaw).T + fb.position,
+                    ]
+                )
+                pg = small_hull(corners, (Pa[ia] + Pa[ib]) / 2)
                 tab_n.append(pg.normals)
                 tab_b.append(pg.offsets)
         rows = pat.rows
