@@ -900,12 +900,12 @@ class FreeStepBuilder:
         arr = qp.layout.placed
         if arr is None:
             raise ValueError(f"{qp.name}: not a free-footstep window (no layout.placed)")
-        return {
-            int(r[0]): Foot(
-                int(r[0]), self.plan.side[int(r[0])], float(r[1]), float(r[2]), float(r[3])
-            )
-            for r in arr
-        }
+        side = self.plan.side
+        out = {}
+        for i, x, y, yaw in arr.tolist():  # Python floats: the same values as float(r[k])
+            f = int(i)
+            out[f] = Foot(f, side[f], x, y, yaw)
+        return out
 
     def rebuild(self, qp: WindowQP, lazy_G: bool | None = None) -> WindowQP:
         """The window ``qp`` built again from its state and its placed feet."""

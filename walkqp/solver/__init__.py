@@ -19,6 +19,7 @@ module            what it holds
 ``resume``        after a missed guess: U0 (x_W or eq. 14) and the method in one compiled call
 ``hotstart``      the sliding active-set guess (III-C) and the feasible point (III-D)
 ``guessmap``      the same guess precomputed per pair of window layouts (look-ups)
+``freestruct``    a free-footstep window's first subproblem in its row structure (numba)
 ================  ===========================================================
 
 The Python solver knows nothing of walking: it takes (P, q, G, h, A, b) and
