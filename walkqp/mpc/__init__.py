@@ -19,7 +19,7 @@ module             what it holds
 ``forms``          formulation names, :class:`FormedQP`, :class:`FormBuilder`
 ``freesteps``      automatic footstep placement (Herdt et al. 2010): the windows
                    whose next footsteps are variables, with reach polygons
-``freekernel``     a free-step window's state-dependent h and q, one compiled pass
+``freekernel``     a free-step window's state-dependent h and q, and its dense G, compiled
 ``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows,
                    free steps placed at touchdown
 =================  ==========================================================

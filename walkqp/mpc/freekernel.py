@@ -93,3 +93,40 @@ def window_numbers(
                 q[2 * N + a * m_f + j] += ez[i, a]
         for j in range(m_f):
             q[2 * N + a * m_f + j] *= -beta
+
+
+@njit(cache=True, nogil=True)
+def write_G(
+    Pzu: np.ndarray,
+    row_sample: np.ndarray,
+    row_normal: np.ndarray,
+    flat: np.ndarray,
+    src: np.ndarray,
+    sign: np.ndarray,
+    G: np.ndarray,
+) -> None:
+    """Write every entry of a free-step window's dense G (``G`` uninitialised, (m, n)).
+
+    ZMP row r on sample k: ``[a_x Pzu_k, a_y Pzu_k, 0]``; the kinematic rows 0; then
+    the entries in the step columns, ``G.flat[flat_i] = sign_i row_normal.flat[src_i]``
+    (:func:`walkqp.mpc.freesteps.free_rows_G`).
+    """
+    N = Pzu.shape[0]
+    m_z = row_sample.shape[0]
+    n = G.shape[1]
+    for r in range(m_z):
+        k = row_sample[r]
+        ax, ay = row_normal[r, 0], row_normal[r, 1]
+        for c in range(N):
+            p = Pzu[k, c]
+            G[r, c] = ax * p
+            G[r, N + c] = ay * p
+        for c in range(2 * N, n):
+            G[r, c] = 0.0
+    for r in range(m_z, G.shape[0]):
+        for c in range(n):
+            G[r, c] = 0.0
+    Gf = G.reshape(-1)
+    rf = row_normal.reshape(-1)
+    for i in range(flat.shape[0]):
+        Gf[flat[i]] = sign[i] * rf[src[i]]

@@ -94,7 +94,7 @@ from functools import partial
 import numpy as np
 import scipy.linalg
 
-from walkqp.mpc.freekernel import window_numbers
+from walkqp.mpc.freekernel import window_numbers, write_G
 from walkqp.mpc.gait import Polygon, Timeline, foot_corners, polygon_from_points
 from walkqp.mpc.lazy import Deferred, Template
 from walkqp.mpc.model import Prediction
@@ -930,16 +930,8 @@ def free_rows_G(
     entry in a step column, the flat index of its normal component in
     ``row_normal`` and its sign.
     """
-    N = Pzu.shape[0]
-    m_z = row_sample.shape[0]
-    G = np.zeros((row_normal.shape[0], n))
-    normals = row_normal[:m_z]
-    # the U blocks of the ZMP rows written by the two products (no temporaries)
-    Pk = Pzu.take(row_sample, axis=0)
-    np.multiply(normals[:, :1], Pk, out=G[:m_z, :N])
-    np.multiply(normals[:, 1:], Pk, out=G[:m_z, N : 2 * N])
-    flat, src, sign = step_entries
-    G.reshape(-1)[flat] = sign * row_normal.reshape(-1)[src]
+    G = np.empty((row_normal.shape[0], n))
+    write_G(Pzu, row_sample, row_normal, *step_entries, G)  # every entry, compiled
     return G
 
 
