@@ -66,6 +66,22 @@ kinematic row, the first sample of its step), ``row_edge``; ``step_foot``
 gives the foot id of each step variable and ``placed`` the feet on the
 ground.  Only the ``constant`` sampling scheme is supported (the scenario
 checks it).
+
+The build (:meth:`FreeStepBuilder.build`) is split by what each part depends
+on.  The timing (which feet are on the ground at t0: ``t_land <= t0``) fixes
+the window's *pattern* (:meth:`FreeStepBuilder.pattern`, cached by t0 and
+the placed ids, all found by ``precompute_all`` before the loop): the runs of
+samples on one support, the free steps and U_f with the Hessian's factors,
+the rotated normals of the free feet (their yaws are planned), the row index
+(sample, edge, polygon, foot and kind of every row, for each edge count a
+hull can have) and the layout of the kinematic rows.  Per window, with no
+loop over the samples, only what depends on the state and on where the
+placed feet are: their rotated rectangles ``b + a . f`` (and the hull of a
+double support on two placed feet), the kinematic offsets from a placed
+foot, h, q and the ZMP reference.  Nothing that depends on the state or on
+the feet's positions is kept from one build to the next.  G is formed from
+the row description (:func:`free_rows_G`), or deferred (``lazy_G``) for a
+solver that reads the rows from the layout.
 """
 
 from __future__ import annotations
@@ -73,11 +89,14 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import scipy.linalg
 
+from walkqp.mpc.freekernel import window_numbers, write_G
 from walkqp.mpc.gait import Polygon, Timeline, foot_corners, polygon_from_points
+from walkqp.mpc.lazy import Deferred, Template
 from walkqp.mpc.model import Prediction
 from walkqp.mpc.qp import WindowLayout, WindowQP
 from walkqp.mpc.sampling import SamplingScheme
@@ -133,6 +152,11 @@ class FreeStepData:
     chol, chol_inv, Hinv : its lower Cholesky factor L, L^-1 and H^-1.
     Pzu_inv, Pzu_inv_Pzs : for U0 = Pzu^-1 (Z^f - Pzs x_hat) (eq. 14).
     alpha, beta, com_height, gravity : the weights and the model's h and g.
+    ZL : (2, N, n) ``[Pzu 0 0 0] L^-T`` and ``[0 Pzu 0 0] L^-T``: the ZMP of sample k,
+        per axis, as a row in ``u = L' x`` (the structured solve,
+        :mod:`walkqp.solver.freestruct`).
+    FL : (2, m_f + 1, n) the rows ``e_{2N+j}' L^-T`` and ``e_{2N+m_f+j}' L^-T`` of the
+        step positions F^x_j, F^y_j in u, and a zero row m_f (no step).
     """
 
     sampling_id: int
@@ -149,6 +173,8 @@ class FreeStepData:
     beta: float
     com_height: float
     gravity: float
+    ZL: np.ndarray | None = None
+    FL: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -181,6 +207,13 @@ def free_data(
     L = np.linalg.cholesky(H)
     n = H.shape[0]
     Linv = scipy.linalg.solve_triangular(L, np.eye(n), lower=True)
+    N, m = select.shape
+    LinvT = Linv.T
+    Pzu = base.pred.Pzu
+    ZL = np.stack([Pzu @ LinvT[:N], Pzu @ LinvT[N : 2 * N]])
+    FL = np.zeros((2, m + 1, n))
+    FL[0, :m] = LinvT[2 * N : 2 * N + m]
+    FL[1, :m] = LinvT[2 * N + m :]
     return FreeStepData(
         sampling_id=sampling_id,
         intervals=base.intervals,
@@ -196,6 +229,8 @@ def free_data(
         beta=float(beta),
         com_height=base.com_height,
         gravity=base.gravity,
+        ZL=ZL,
+        FL=FL,
     )
 
 
@@ -223,6 +258,14 @@ class FreeStepPlan:
         for p in range(len(ph) - 1):
             if ph[p].kind != "double" and ph[p + 1].kind == "double":
                 self.prev_of[max(ph[p + 1].feet)] = ph[p].feet[0]
+        #: the yaw each foot lands at when the walk follows the plan (the initial feet: 0)
+        self.planned_yaw = {
+            f.index: (0.0 if f.t_start <= 0.0 else self.yaw(f.index)) for f in timeline.feet
+        }
+        #: prev_of as an array by foot id (-1: no foot before), for compiled readers
+        self.prev_array = np.full(max(self.side) + 1, -1, dtype=np.int64)
+        for f, p in self.prev_of.items():
+            self.prev_array[f] = p
 
     def yaw(self, foot: int) -> float:
         """theta_f = yaw_rate_ref * (landing time of f): fixed before any QP."""
@@ -282,6 +325,193 @@ class FreeStepPlan:
         return self.foot_polygon(placed[poly]) if poly in placed else None
 
 
+RUN_PLACED, RUN_FREE, RUN_HULL = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class SupportRun:
+    """Consecutive samples of one phase of a window: one polygon, one ZMP reference.
+
+    ``kind``: RUN_PLACED (the rectangle of the placed foot ``poly``), RUN_FREE (the
+    rectangle of free step ``var``, normals ``normals`` rotated by its planned yaw,
+    known before the QP) or RUN_HULL (the hull of the placed feet ``other`` and
+    ``landed``).  ``ref``: the placed foot whose centre is the reference, -1 for the
+    middle of ``feet`` (the initial double support), -2 for a free foot (the
+    reference is ``U_f F``, the constant part 0).
+    """
+
+    k0: int
+    length: int
+    phase: int
+    kind: int
+    poly: int
+    var: int
+    ref: int
+    other: int
+    landed: int
+    feet: tuple[int, ...]
+    normals: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class StepRows:
+    """The kinematic rows of free step ``var`` (foot ``foot``), stepping from foot ``prev``:
+    placed (its yaw is read per window) or free step ``prev_var`` (normals ``normals``
+    rotated by its planned yaw)."""
+
+    var: int
+    foot: int
+    prev: int
+    prev_var: int
+    reach: Polygon
+    normals: np.ndarray | None
+
+
+def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def small_hull(points: np.ndarray, centre: np.ndarray) -> Polygon:
+    """:func:`walkqp.mpc.gait.polygon_from_points` of a few points (heading 0), without Qhull.
+
+    Andrew's monotone chain gives the hull's vertices counterclockwise; the
+    collinear filter, the normals, the offsets and the order of the edges (from
+    the one whose normal is closest to +x) are those of ``polygon_from_points``,
+    computed from the same vertex pairs, so the rows are the same numbers.  Two
+    feet make 8 points: Qhull's set-up costs ~0.35 ms, this ~20 us.
+    """
+    pts = sorted(map(tuple, points.tolist()))
+    lower: list[tuple[float, float]] = []
+    for p in pts:
+        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= 0.0:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple[float, float]] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= 0.0:
+            upper.pop()
+        upper.append(p)
+    verts_l = lower[:-1] + upper[:-1]
+    n = len(verts_l)
+    keep = []
+    for i in range(n):
+        a, b, c = verts_l[i - 1], verts_l[i], verts_l[(i + 1) % n]
+        cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
+        if abs(cross) > 1e-12:
+            keep.append(b)
+    # in Python floats, the operations of polygon_from_points in its order: the edge
+    # normal (dy, -dx) over sqrt(dy^2 + dx^2), the offset n . v, the angle from +x
+    p = len(keep)
+    nrm, off, rel = [], [], []
+    for i in range(p):
+        v, w = keep[i], keep[(i + 1) % p]
+        ex, ey = w[0] - v[0], w[1] - v[1]
+        nx, ny = ey, -ex
+        norm = math.sqrt(nx * nx + ny * ny)
+        nx, ny = nx / norm, ny / norm
+        nrm.append((nx, ny))
+        off.append(nx * v[0] + ny * v[1])
+        rel.append((math.atan2(ny, nx) + math.pi) % (2 * math.pi) - math.pi)
+    first = min(range(p), key=lambda j: (round(abs(rel[j]), 9), rel[j] < 0))
+    order = [(j + first) % p for j in range(p)]
+    normals = np.array([nrm[j] for j in order])
+    offsets = np.array([off[j] for j in order])
+    verts = np.array([keep[j] for j in order])
+    return Polygon(normals, offsets, verts, np.asarray(centre, float), 0.0)
+
+
+@dataclass(frozen=True)
+class RowIndex:
+    """The row bookkeeping of a window given the number of edges of each run's polygon.
+
+    ``gather`` picks each ZMP row's (normal, offset) from the table of the runs'
+    polygons (run by run, edge by edge); the other arrays are the layout's
+    (:class:`walkqp.mpc.qp.WindowLayout`), ``row_sample``/``row_var`` on the ZMP
+    rows only, ``all_sample`` on every row.
+    """
+
+    run_len: np.ndarray
+    per_sample: np.ndarray
+    offsets: np.ndarray
+    row_sample: np.ndarray
+    row_var: np.ndarray
+    gather: np.ndarray
+    all_sample: np.ndarray
+    row_edge: np.ndarray
+    row_polygon: np.ndarray
+    row_kind: np.ndarray
+    row_foot: np.ndarray
+    step_entries: tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _step_entries(
+    row_var: np.ndarray, steps: tuple[tuple[int, int, int], ...], N: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The entries of G in the step columns (:func:`free_rows_G`): flat index, source
+    in the flattened normals, sign; ``steps`` is (j, p, c) per step (p = -1: placed)."""
+    m_f = len(steps)
+    n = 2 * N + 2 * m_f
+    fr = np.flatnonzero(row_var >= 0)
+    flat = [fr * n + 2 * N + row_var[fr], fr * n + 2 * N + m_f + row_var[fr]]
+    src = [2 * fr, 2 * fr + 1]
+    sign = [-np.ones(fr.shape[0]), -np.ones(fr.shape[0])]
+    r0 = row_var.shape[0]
+    for j, p, c in steps:
+        rr = r0 + np.arange(c)
+        cols = [(j, 1.0)] + ([(p, -1.0)] if p >= 0 else [])
+        for col, sg in cols:
+            flat += [rr * n + 2 * N + col, rr * n + 2 * N + m_f + col]
+            src += [2 * rr, 2 * rr + 1]
+            sign += [np.full(c, sg), np.full(c, sg)]
+        r0 += c
+    return np.concatenate(flat), np.concatenate(src), np.concatenate(sign)
+
+
+def row_index(
+    runs: tuple[SupportRun, ...] | list[SupportRun],
+    n_edges: list[int],
+    N: int,
+    phase: np.ndarray,
+    step_layout: tuple[np.ndarray, np.ndarray, np.ndarray],
+    steps: tuple[tuple[int, int, int], ...],
+) -> RowIndex:
+    """The :class:`RowIndex` of ``runs`` whose polygons have ``n_edges`` edges (no loop
+    over the samples): sample k of run i has ``n_edges[i]`` rows, edges 0..c-1."""
+    run_len = np.array([r.length for r in runs], dtype=int)
+    nrow = np.array(n_edges, dtype=int)
+    per_sample = np.repeat(nrow, run_len)
+    offsets = np.concatenate(([0], np.cumsum(per_sample)[:-1])).astype(int)
+    row_sample = np.repeat(np.arange(N), per_sample)
+    m_z = row_sample.shape[0]
+    row_edge = np.arange(m_z) - offsets[row_sample]
+    run_rows = nrow * run_len
+    row_run = np.repeat(np.arange(len(runs)), run_rows)
+    base = np.concatenate(([0], np.cumsum(nrow)[:-1]))
+    k_sample, k_foot, k_edge = step_layout
+    n_k = k_sample.shape[0]
+    row_var = np.array([r.var for r in runs], dtype=int)[row_run]
+    out = RowIndex(
+        run_len=run_len,
+        per_sample=per_sample,
+        offsets=offsets,
+        row_sample=row_sample,
+        row_var=row_var,
+        gather=base[row_run] + row_edge,
+        all_sample=np.concatenate([row_sample, k_sample]),
+        row_edge=np.concatenate([row_edge, k_edge]),
+        row_polygon=np.concatenate([phase[row_sample], -np.ones(n_k, dtype=int)]),
+        row_kind=np.concatenate(
+            [np.full(m_z, ROW_ZMP, dtype=int), np.full(n_k, ROW_STEP, dtype=int)]
+        ),
+        row_foot=np.concatenate([np.array([r.poly for r in runs], dtype=int)[row_run], k_foot]),
+        step_entries=_step_entries(row_var, steps, N),
+    )
+    for v in (*out.__dict__.values(), *out.step_entries):
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False  # shared by the windows of a pattern: read-only
+    return out
+
+
 @dataclass(frozen=True)
 class WindowPattern:
     """What a free-step window at a time t0 shares with every window at t0 with the same
@@ -296,6 +526,19 @@ class WindowPattern:
     free: tuple[int, ...]
     vref: np.ndarray
     kinds: tuple[str, ...]
+    runs: tuple[SupportRun, ...] = ()
+    steps: tuple[StepRows, ...] = ()
+    polygon_span: dict[int, tuple[int, int]] | None = None
+    step_layout: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    rows: RowIndex | None = None
+    step_jpc: tuple[tuple[int, int, int], ...] = ()
+    placed_ids: tuple[int, ...] = ()
+    slot: dict[int, int] | None = None
+    ref_a: np.ndarray | None = None
+    ref_b: np.ndarray | None = None
+    hull_rows: dict[tuple[int, ...], RowIndex] | None = None
+    template: Template | None = None
+    sample_var: np.ndarray | None = None
 
 
 class FreeStepBuilder:
@@ -321,8 +564,6 @@ class FreeStepBuilder:
         self.geometry = self.plan
         self._base: dict[int, SamplingData] = {}
         self._free: dict[tuple[int, bytes], FreeStepData] = {}
-        self._hulls: dict[tuple, Polygon] = {}
-        self._rotated: dict[float, np.ndarray] = {}
         self._patterns: dict[tuple, WindowPattern] = {}
 
     def data(self, sampling_id: int) -> SamplingData:
@@ -363,22 +604,6 @@ class FreeStepBuilder:
             self.timeline.phase_index(times)
         ]
 
-    def _hull(self, a: Foot, b: Foot) -> Polygon:
-        key = (a, b)
-        h = self._hulls.get(key)
-        if h is None:
-            if len(self._hulls) > 256:
-                self._hulls.clear()
-            h = self._hulls[key] = self.plan.hull(a, b)
-        return h
-
-    def _local(self, yaw: float) -> np.ndarray:
-        """The foot rectangle's unit normals rotated by ``yaw`` (edge j stays edge j)."""
-        a = self._rotated.get(yaw)
-        if a is None:
-            a = self._rotated[yaw] = self.plan.foot.normals @ rotation(yaw).T
-        return a
-
     def pattern(self, t0: float, placed_ids: frozenset[int]) -> WindowPattern:
         """The state- and position-independent part of the window at ``t0`` (cached).
 
@@ -391,6 +616,7 @@ class FreeStepBuilder:
         if pat is not None:
             return pat
         plan = self.plan
+        planned = plan.planned_yaw
         sid = self.scheme.sequence(t0)[0]
         d = self.data(sid)
         N = d.N
@@ -417,6 +643,91 @@ class FreeStepBuilder:
         vref = np.column_stack(
             [np.cos(ang) * v[0] - np.sin(ang) * v[1], np.sin(ang) * v[0] + np.cos(ang) * v[1]]
         )
+        # the runs of samples of one phase (each has one polygon and one reference)
+        starts = np.flatnonzero(np.diff(phase, prepend=-1))
+        lengths = np.diff(np.append(starts, N))
+        runs = []
+        for k0, length in zip(starts.tolist(), lengths.tolist(), strict=True):
+            poly, rf, other = supports[k0]
+            ph = plan.timeline.phases[int(phase[k0])]
+            landed = max(ph.feet)
+            if poly == -1:
+                kind, a = RUN_HULL, None
+            elif poly in placed_ids:
+                # the rectangle at the foot's planned yaw (used when it landed at that yaw)
+                kind, a = RUN_PLACED, self.plan.foot.normals @ rotation(planned[poly]).T
+            else:
+                kind, a = RUN_FREE, self.plan.foot.normals @ rotation(plan.yaw(poly)).T
+            ref = -2 if rf in var else rf
+            runs.append(
+                SupportRun(
+                    k0,
+                    length,
+                    int(phase[k0]),
+                    kind,
+                    poly,
+                    var.get(poly, -1),
+                    ref,
+                    other,
+                    landed,
+                    tuple(ph.feet),
+                    a,
+                )  # fmt: skip
+            )
+        steps, k_sample, k_foot, k_edge = [], [], [], []
+        for j, f in enumerate(free):
+            p = plan.prev_of[f]
+            K = plan.reach[plan.side[f]]
+            if p not in placed_ids and p not in var:
+                raise ValueError(f"t0={t0}: foot {f} steps from foot {p}, neither placed nor free")
+            a = K.normals @ rotation(planned[p] if p in placed_ids else plan.yaw(p)).T
+            steps.append(StepRows(j, f, p, var.get(p, -1), K, a))
+            c = K.normals.shape[0]
+            k_sample += [int(np.argmax(select[:, j]))] * c
+            k_foot += [f] * c
+            k_edge += list(range(c))
+        step_layout = (
+            np.asarray(k_sample, dtype=int),
+            np.asarray(k_foot, dtype=int),
+            np.asarray(k_edge, dtype=int),
+        )
+        step_jpc = tuple((st.var, st.prev_var, st.reach.offsets.shape[0]) for st in steps)
+        rows = None
+        if all(r.kind != RUN_HULL for r in runs):
+            n_edges = [self.plan.foot.offsets.shape[0]] * len(runs)
+            rows = row_index(runs, n_edges, N, phase, step_layout, step_jpc)
+        # runs on one hull: its rows for each number of edges two rectangles can give
+        hull_rows: dict[tuple[int, ...], RowIndex] = {}
+        if rows is None and sum(r.kind == RUN_HULL for r in runs) == 1:
+            c = self.plan.foot.offsets.shape[0]
+            for e in range(c, 2 * c + 1):
+                n_edges = tuple(e if r.kind == RUN_HULL else c for r in runs)
+                hull_rows[n_edges] = row_index(runs, list(n_edges), N, phase, step_layout, step_jpc)
+        placed_sorted = tuple(sorted(placed_ids))
+        slot = {f: i for i, f in enumerate(placed_sorted)}
+        zero = len(placed_sorted)
+        ref_a, ref_b = [], []
+        for r in runs:
+            if r.ref >= 0:
+                ref_a.append(slot[r.ref])
+                ref_b.append(slot[r.ref])
+            elif r.ref == -1:
+                ref_a.append(slot[r.feet[0]])
+                ref_b.append(slot[r.feet[1]])
+            else:
+                ref_a.append(zero)
+                ref_b.append(zero)
+        template = Template(
+            WindowQP,
+            {
+                "P": fd.H, "A": None, "b": None, "sampling_id": fd.sampling_id,
+                "precomputed": fd, "geometry": plan, "structure": None,
+            },
+            ("q", "G", "h", "layout", "index", "t", "state", "name"),
+        )  # fmt: skip
+        span: dict[int, tuple[int, int]] = {}
+        for k, p in enumerate(phase.tolist()):
+            span[p] = (span[p][0], k) if p in span else (k, k)
         pat = WindowPattern(
             sampling_id=sid,
             data=d,
@@ -427,6 +738,19 @@ class FreeStepBuilder:
             free=tuple(free),
             vref=vref,
             kinds=tuple(plan.timeline.phases[int(p)].kind for p in phase),
+            runs=tuple(runs),
+            steps=tuple(steps),
+            polygon_span=span,
+            step_layout=step_layout,
+            rows=rows,
+            step_jpc=step_jpc,
+            placed_ids=placed_sorted,
+            slot=slot,
+            ref_a=np.array(ref_a, dtype=np.intp),
+            ref_b=np.array(ref_b, dtype=np.intp),
+            hull_rows=hull_rows,
+            template=template,
+            sample_var=np.array([var.get(rf, -1) for _p, rf, _o in supports], dtype=np.int64),
         )
         if len(self._patterns) >= 4096:
             del self._patterns[next(iter(self._patterns))]
@@ -441,14 +765,24 @@ class FreeStepBuilder:
         *,
         index: int = 0,
         name: str = "",
+        lazy_G: bool = False,
         **_ignored: object,
     ) -> WindowQP:
         """The window at ``t0`` from ``state`` (3, 2) with the feet ``placed`` on the ground.
 
         ``placed`` defaults to the two initial feet.  Rows and objective as in
-        the module docstring.
+        the module docstring.  What depends on the timing only (the runs of
+        samples of one support, the free steps, U_f, the rotated normals of the
+        free feet, the layout of the kinematic rows: :meth:`pattern`) is found
+        before; per window, with no loop over the samples, only what depends on
+        the state and the placed feet: the normals and offsets ``b + a . f`` of
+        the placed feet (and the hull of a double support on two placed feet),
+        h, q and the reference.  ``lazy_G``: G is a :class:`walkqp.mpc.lazy.Deferred`,
+        formed on its first read (the home-grown solver reads the rows from
+        the layout and never forms it).
         """
         plan = self.plan
+        planned = plan.planned_yaw
         placed = plan.initial_feet() if placed is None else dict(placed)
         state = np.array(state, dtype=float)
         if state.shape != (3, 2):
@@ -456,124 +790,109 @@ class FreeStepBuilder:
         pat = self.pattern(t0, frozenset(placed))
         d, fd = pat.data, pat.free_data
         pred, N = d.pred, d.N
-        free, phases = pat.free, plan.timeline.phases
+        free = pat.free
         m = len(free)
-        var = {f: j for j, f in enumerate(free)}
-        n = 2 * N + 2 * m
-        ref = np.zeros((N, 2))
-        # per sample: normals, offsets (about the origin for placed polygons, about
-        # the foot centre for a free foot) and the free step of the polygon (-1)
-        A_l, b_l, v_l, poly_l = [], [], [], []
-        for k, (poly, rf, other) in enumerate(pat.supports):
-            if rf >= 0 and rf not in var:
-                ref[k] = placed[rf].position
-            elif rf < 0:  # the initial double support: the middle of the two feet
-                ph = phases[int(pat.phase[k])]
-                ref[k] = (placed[ph.feet[0]].position + placed[ph.feet[1]].position) / 2
-            if poly == -1:
-                pg = self._hull(placed[other], placed[max(phases[int(pat.phase[k])].feet)])
-                a, b, j = pg.normals, pg.offsets, -1
-            elif poly in placed:
-                f = placed[poly]
-                a = self._local(f.yaw)
-                a, b, j = a, plan.foot.offsets + a @ f.position, -1
+        foot = plan.foot
+        # the placed feet as rows of one array (a zero row last: no foot)
+        fl = [placed[i] for i in pat.placed_ids]
+        Pa = np.array([[f.x, f.y] for f in fl] + [[0.0, 0.0]])
+        slot = pat.slot
+        # per run: the polygon's normals and offsets (a table)
+        tab_n, tab_b = [], []
+        rect: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for run in pat.runs:
+            if run.kind == RUN_PLACED:
+                ab = rect.get(run.poly)
+                if ab is None:
+                    i = slot[run.poly]
+                    f = fl[i]
+                    a = run.normals if f.yaw == planned[f.id] else foot.normals @ rotation(f.yaw).T
+                    ab = rect[run.poly] = (a, foot.offsets + a @ Pa[i])
+                tab_n.append(ab[0])
+                tab_b.append(ab[1])
+            elif run.kind == RUN_FREE:
+                tab_n.append(run.normals)
+                tab_b.append(foot.offsets)
             else:
-                a, b, j = self._local(plan.yaw(poly)), plan.foot.offsets, var[poly]
-            A_l.append(a)
-            b_l.append(b)
-            v_l.append(j)
-            poly_l.append(poly)
-        per_sample = np.array([a.shape[0] for a in A_l], dtype=int)
-        row_sample = np.repeat(np.arange(N), per_sample)
-        normals = np.vstack(A_l)
+                ia, ib = slot[run.other], slot[run.landed]
+                fa, fb = fl[ia], fl[ib]
+                # the corners of both rectangles, as FreeStepPlan.foot_polygon places them
+                corners = np.vstack(
+                    [
+                        foot.vertices @ rotation(fa.yaw).T + fa.position,
+                        foot.vertices @ rotation(fb.yaw).T + fb.position,
+                    ]
+                )
+                pg = small_hull(corners, (Pa[ia] + Pa[ib]) / 2)
+                tab_n.append(pg.normals)
+                tab_b.append(pg.offsets)
+        rows = pat.rows
+        if rows is None:  # a hull: its number of edges is known now only
+            n_edges = tuple(b.shape[0] for b in tab_b)
+            rows = pat.hull_rows.get(n_edges)
+            if rows is None:
+                rows = row_index(
+                    pat.runs, list(n_edges), N, pat.phase, pat.step_layout, pat.step_jpc
+                )
+        gather = rows.gather
+        row_sample = rows.row_sample
         m_z = row_sample.shape[0]
-        G_z = np.zeros((m_z, n))
-        G_z[:, :N] = normals[:, :1] * pred.Pzu[row_sample]
-        G_z[:, N : 2 * N] = normals[:, 1:] * pred.Pzu[row_sample]
-        row_var = np.repeat(np.array(v_l, dtype=int), per_sample)
-        fr = np.flatnonzero(row_var >= 0)
-        G_z[fr, 2 * N + row_var[fr]] = -normals[fr, 0]
-        G_z[fr, 2 * N + m + row_var[fr]] = -normals[fr, 1]
-        Z0 = pred.Pzs @ state  # (N, 2)
-        h_z = np.concatenate(b_l) - np.einsum("ij,ij->i", normals, Z0[row_sample])
-        offsets = np.concatenate(([0], np.cumsum(per_sample)[:-1]))
-        row_edge = np.arange(m_z) - offsets[row_sample]
-        # kinematic rows, step by step
-        k_rows, k_h, k_n, k_sample, k_foot, k_edge = [], [], [], [], [], []
-        for j, f in enumerate(free):
-            p = plan.prev_of[f]
-            K = plan.reach[plan.side[f]]
-            a = K.normals @ rotation(placed[p].yaw if p in placed else plan.yaw(p)).T
-            c = a.shape[0]
-            g = np.zeros((c, n))
-            g[:, 2 * N + j] = a[:, 0]
-            g[:, 2 * N + m + j] = a[:, 1]
-            hk = K.offsets.copy()
-            if p in placed:
-                hk = hk + a @ placed[p].position
-            elif p in var:
-                g[:, 2 * N + var[p]] -= a[:, 0]
-                g[:, 2 * N + m + var[p]] -= a[:, 1]
+        m_all = rows.row_kind.shape[0]
+        row_normal = np.empty((m_all, 2))
+        h = np.empty(m_all)
+        n = 2 * N + 2 * m
+        q = np.empty(n)
+        # h of the ZMP rows, their normals and q (module docstring), one compiled pass
+        window_numbers(
+            pred.Pzs, pred.Pvs, pred.Pvu, pred.Pzu, state, pat.vref, pat.sample_var, m,
+            fd.alpha, fd.beta, np.concatenate(tab_n), np.concatenate(tab_b), gather,
+            row_sample, Pa, pat.ref_a, pat.ref_b, rows.run_len, row_normal, h, q,
+        )  # fmt: skip
+        # kinematic rows, step by step (a few steps)
+        r0 = m_z
+        for st in pat.steps:
+            c = st.reach.offsets.shape[0]
+            if st.prev_var >= 0:
+                row_normal[r0 : r0 + c] = st.normals
+                h[r0 : r0 + c] = st.reach.offsets
             else:
-                raise ValueError(f"{name}: foot {f} steps from foot {p}, neither placed nor free")
-            k_rows.append(g)
-            k_h.append(hk)
-            k_n.append(a)
-            k_sample += [int(np.argmax(fd.select[:, j]))] * c
-            k_foot += [f] * c
-            k_edge += list(range(c))
-        G = np.vstack([G_z, *k_rows])
-        h = np.concatenate([h_z, *k_h])
-        # gradient (module docstring)
-        q = np.zeros(n)
-        a_, b_ = fd.alpha, fd.beta
-        ev = pred.Pvs @ state - pat.vref
-        ez = Z0 - ref
-        qU = a_ * pred.Pvu.T @ ev + b_ * pred.Pzu.T @ ez  # (N, 2)
-        qF = -b_ * fd.select.T @ ez  # (m, 2)
-        q[:N], q[N : 2 * N] = qU[:, 0], qU[:, 1]
-        q[2 * N : 2 * N + m], q[2 * N + m :] = qF[:, 0], qF[:, 1]
-        n_k = len(k_sample)
-        placed_arr = np.array(
-            [[f.id, f.x, f.y, f.yaw] for f in sorted(placed.values(), key=lambda f: f.id)]
-        )
+                i = slot[st.prev]
+                yaw = fl[i].yaw
+                a = st.normals if yaw == planned[st.prev] else st.reach.normals @ rotation(yaw).T
+                row_normal[r0 : r0 + c] = a
+                h[r0 : r0 + c] = st.reach.offsets + a @ Pa[i]
+            r0 += c
+        placed_arr = np.array([[f.id, f.x, f.y, f.yaw] for f in fl])
+        make_G = partial(free_rows_G, pred.Pzu, row_sample, row_normal, rows.step_entries, n)
         layout = WindowLayout(
             intervals=d.intervals,
             sample_times=pat.times,
-            rows_per_sample=per_sample,
-            row_sample=np.concatenate([row_sample, np.asarray(k_sample, dtype=int)]),
-            row_edge=np.concatenate([row_edge, np.asarray(k_edge, dtype=int)]),
-            row_polygon=np.concatenate([pat.phase[row_sample], -np.ones(n_k, dtype=int)]),
+            rows_per_sample=rows.per_sample,
+            row_sample=rows.all_sample,
+            row_edge=rows.row_edge,
+            row_polygon=rows.row_polygon,
             sample_phase=pat.kinds,
             sample_polygon=pat.phase,
             n_fixed=0,
-            row_kind=np.concatenate(
-                [np.full(m_z, ROW_ZMP, dtype=int), np.full(n_k, ROW_STEP, dtype=int)]
-            ),
-            row_foot=np.concatenate(
-                [np.repeat(np.array(poly_l, dtype=int), per_sample), np.asarray(k_foot, dtype=int)]
-            ),
-            row_normal=np.vstack([normals, *k_n]),
-            step_foot=tuple(free),
+            row_kind=rows.row_kind,
+            row_foot=rows.row_foot,
+            row_normal=row_normal,
+            step_foot=free,
             placed=placed_arr,
-            row_offsets=offsets.astype(int),
+            row_offsets=rows.offsets,
+            polygon_span=pat.polygon_span,
         )
-        return WindowQP(
-            P=fd.H,
-            q=q,
-            G=G,
-            h=h,
-            A=None,
-            b=None,
-            layout=layout,
-            index=index,
-            t=float(t0),
-            state=state,
-            sampling_id=fd.sampling_id,
-            precomputed=fd,
-            geometry=plan,
-            name=name,
-            structure=None,
+        return pat.template.new(
+            {
+                "q": q,
+                "G": Deferred(make_G) if lazy_G else make_G(),
+                "h": h,
+                "layout": layout,
+                "index": index,
+                "t": float(t0),
+                "state": state,
+                "name": name,
+            }
         )
 
     def placed_of(self, qp: WindowQP) -> dict[int, Foot]:
@@ -581,16 +900,39 @@ class FreeStepBuilder:
         arr = qp.layout.placed
         if arr is None:
             raise ValueError(f"{qp.name}: not a free-footstep window (no layout.placed)")
-        return {
-            int(r[0]): Foot(
-                int(r[0]), self.plan.side[int(r[0])], float(r[1]), float(r[2]), float(r[3])
-            )
-            for r in arr
-        }
+        side = self.plan.side
+        out = {}
+        for i, x, y, yaw in arr.tolist():  # Python floats: the same values as float(r[k])
+            f = int(i)
+            out[f] = Foot(f, side[f], x, y, yaw)
+        return out
 
     def rebuild(self, qp: WindowQP, lazy_G: bool | None = None) -> WindowQP:
         """The window ``qp`` built again from its state and its placed feet."""
-        return self.build(qp.t, qp.state, self.placed_of(qp), index=qp.index, name=qp.name)
+        return self.build(
+            qp.t, qp.state, self.placed_of(qp), index=qp.index, name=qp.name, lazy_G=bool(lazy_G)
+        )
+
+
+def free_rows_G(
+    Pzu: np.ndarray,
+    row_sample: np.ndarray,
+    row_normal: np.ndarray,
+    step_entries: tuple[np.ndarray, np.ndarray, np.ndarray],
+    n: int,
+) -> np.ndarray:
+    """The dense G of a free-step window from its row description.
+
+    ZMP row r on sample k with normal a and free step j (-1: a placed polygon):
+    ``[a_x Pzu_k, a_y Pzu_k, -a_x e_j, -a_y e_j]``; the kinematic rows of step j
+    from step p (-1: placed) follow, ``[0, 0, a_x (e_j - e_p), a_y (e_j - e_p)]``.
+    ``step_entries`` (:attr:`RowIndex.step_entries`): the flat index in G of each
+    entry in a step column, the flat index of its normal component in
+    ``row_normal`` and its sign.
+    """
+    G = np.empty((row_normal.shape[0], n))
+    write_G(Pzu, row_sample, row_normal, *step_entries, G)  # every entry, compiled
+    return G
 
 
 def planned_feet(qp: WindowQP, x: np.ndarray) -> dict[int, np.ndarray]:
