@@ -244,3 +244,27 @@ class _Sloppy(_Liar):
 
 def sloppy(variant, settings):
     return _Sloppy(variant, settings)
+
+
+_WARMED = False
+
+
+class _SlowFirstCall(_Fake):
+    """Its first solve in a process takes 2.7 s (a kernel compiled on first use, as numba
+    does with a cold cache); every later solve is instant and returns x = 0."""
+
+    def __init__(self, variant, settings):
+        super().__init__(variant, settings, "slow_first")
+
+    def solve(self, qp, previous, previous_qp):
+        global _WARMED
+        if not _WARMED:
+            time.sleep(2.7)
+            _WARMED = True
+        out = super().solve(qp, previous, previous_qp)
+        out.x = np.zeros(qp.n_vars)
+        return out
+
+
+def slow_first_call(variant, settings):
+    return _SlowFirstCall(variant, settings)

@@ -130,3 +130,22 @@ def test_a_commit_is_not_waited_for_but_reaches_the_worker_before_the_next_solve
         a.reset()  # reads the pending acknowledgement first, then its own
         assert a._unacked == 0
         assert a.solve(qp, None, None).iterations == 0
+
+
+def test_a_worker_compiling_on_its_first_solve_is_not_killed_on_every_window(tmp_path):
+    """A backend whose first solve in a fresh worker outlasts the per-window deadline (a
+    numba kernel compiling with a cold cache: 0.05 s x 1 + 2 s margin here) is given its
+    start-up time on the untimed priming solve, so the recorded windows are answered;
+    before, every fresh worker was killed mid-compile and every window timed out."""
+    scen = tiny_scenario(tmp_path, windows=3, push=1)
+    sset = tmp_path / "set.toml"
+    sset.write_text(
+        'settings = ["high_accuracy"]\ntimed = ["slow"]\nrounds = 1\n'
+        '[[solver]]\nbackend = "slow"\ncallable = "fake_backends:slow_first_call"\n'
+        'variants = ["cold"]\n'
+    )
+    out = tmp_path / "res"
+    main(bench_args(scen, sset, "--out", str(out), "--time-limit", "0.05", "--jobs", "2"))
+    df = pd.read_csv(out / "tiny" / "windows.csv")
+    assert len(df) == 3
+    assert (df["status"] != "timeout").all(), df[["window", "status", "reason"]]

@@ -558,8 +558,15 @@ class IsolatedAdapter:
         previous_qp: WindowQP | None,
         repeats: int = 1,
         budget: float = math.inf,
+        grace_s: float = 0.0,
     ) -> list[SolveOutcome]:
         """Solve ``qp`` up to ``repeats`` times in the worker; see the module docstring.
+
+        ``grace_s`` adds to this call's deadline: a worker's first solve may
+        compile kernels (numba compiles a kernel on its first call with a new
+        type signature, seconds where its on-disk cache is cold), which a
+        priming solve must be allowed to finish, or every fresh worker would
+        be killed mid-compile and the cache never written.
 
         The worker stops repeating once the solve times add up to more than
         ``budget`` seconds, or after a failed solve, so fewer outcomes than
@@ -575,7 +582,7 @@ class IsolatedAdapter:
         qp_enc = worker.encode(qp)
         prev_enc = worker.encode(previous_qp)
         t_start = time.monotonic()
-        deadline = t_start + self.time_limit * repeats + self.margin_s
+        deadline = t_start + self.time_limit * repeats + self.margin_s + max(0.0, grace_s)
         outcomes: list[SolveOutcome] = []
         failure: tuple[str, str] | None = None
         try:

@@ -397,11 +397,12 @@ class _Chain:
         """An untimed, unrecorded solve of the window before the first one.
 
         Warm and hot starts of the first window then have a previous window,
-        like every other.
+        like every other.  It is the worker's first solve, allowed its start-up
+        time (``first=True``): kernels compiled on first use compile here.
         """
         if before is None:
             return
-        first = self.runner.solve_many(before.qp, None, None, 1, 0.0)[-1]
+        first = self.runner.solve_many(before.qp, None, None, 1, 0.0, first=True)[-1]
         self.runner.commit(before.qp, first)
         self.prev, self.prev_qp = (first, before.qp) if first.found else (None, None)
 

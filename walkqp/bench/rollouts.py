@@ -106,7 +106,9 @@ def closed_loop(
         runner = open_adapter(combo, cfg, None, None, ro_ref.builder)
         if hasattr(runner, "forms"):  # a formed combination: its frames before the rollout
             runner.forms.precompute_all()
-        state: dict[str, Any] = {"prev": None, "prev_qp": None, "plan": None, "plan_qp": None}
+        state: dict[str, Any] = {
+            "prev": None, "prev_qp": None, "plan": None, "plan_qp": None, "first": True,
+        }  # fmt: skip
         rows: list[dict[str, Any]] = []
         steps: list[dict[str, Any]] = []  # budget fields of every step, settling included
 
@@ -120,8 +122,9 @@ def closed_loop(
             _steps: list = steps,
         ) -> StepResult:
             outs = _runner.solve_many(
-                qp, _state["prev"], _state["prev_qp"], cfg.repeat, cfg.repeat_budget_s
-            )
+                qp, _state["prev"], _state["prev_qp"], cfg.repeat, cfg.repeat_budget_s,
+                first=_state.pop("first", False),  # a settling window: kernels may compile
+            )  # fmt: skip
             out = outs[-1]
             form_build = getattr(_runner, "last_build_s", None)
             _runner.commit(qp, out)

@@ -70,7 +70,12 @@ def chain_run(
 
 
 class _InProcess:
-    """Runs an adapter in this process, each solve timed by the harness clock, GC off."""
+    """Runs an adapter in this process, each solve timed by the harness clock, GC off.
+
+    Every runner's ``solve_many`` takes ``first``: the untimed priming solve of a
+    chain (:meth:`walkqp.bench.replay._Chain.prime`), which an isolated runner gives
+    its worker's start-up time to answer (kernels compiled on first use).
+    """
 
     def __init__(self, combo: Combination, time_limit: float | None) -> None:
         spec, extra = adapter_settings(combo)
@@ -80,7 +85,13 @@ class _InProcess:
         self.adapter.reset()
 
     def solve_many(
-        self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
+        self,
+        qp: WindowQP,
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+        first: bool = False,
     ) -> list[Any]:
         return solve_repeats(self.adapter, qp, previous, previous_qp, repeats, budget)
 
@@ -219,11 +230,17 @@ class _Formed:
         self.inner.reset()
 
     def solve_many(
-        self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
+        self,
+        qp: WindowQP,
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+        first: bool = False,
     ) -> list[Any]:
         F = self.form(qp)
         prev = self.raw(previous, previous_qp)
-        outs = self.inner.solve_many(F, prev, self.form(previous_qp), repeats, budget)
+        outs = self.inner.solve_many(F, prev, self.form(previous_qp), repeats, budget, first)
         mapped = [to_condensed(F, o) for o in outs]
         if mapped:
             self._raw = [*self._raw, (mapped[-1], outs[-1])][-self._KEEP :]
@@ -265,7 +282,13 @@ class _Unbuildable:
         pass
 
     def solve_many(
-        self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
+        self,
+        qp: WindowQP,
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+        first: bool = False,
     ) -> list[Any]:
         return [backends.SolveOutcome.failure("error", self.reason)]
 
@@ -307,9 +330,18 @@ class _Isolated:
         self.iso.reset()
 
     def solve_many(
-        self, qp: WindowQP, previous: Any, previous_qp: WindowQP | None, repeats: int, budget: float
+        self,
+        qp: WindowQP,
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+        first: bool = False,
     ) -> list[Any]:
-        return list(self.iso.solve_many(qp, previous, previous_qp, repeats, budget))
+        # a worker's first solve may compile kernels (numba, first use of a type
+        # signature): it may take as long as starting the worker (an untimed priming solve)
+        grace = self.iso.startup_timeout_s if first else 0.0
+        return list(self.iso.solve_many(qp, previous, previous_qp, repeats, budget, grace))
 
     def solve_run(
         self,
