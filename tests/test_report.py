@@ -8,6 +8,7 @@ the real core is used only for Fig. 1.
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 from pathlib import Path
@@ -521,3 +522,35 @@ def test_index_writes_the_entry_costs_of_the_run(run: Path) -> None:
     costs = pd.read_csv(run / "entry_cost.csv")
     assert len(costs) and costs["harness_cpu_s"].is_monotonic_decreasing
     assert "## What each entry cost" in (run / "README.md").read_text()
+
+
+def _affinity_part() -> list[Path]:
+    """A report part that returns the cores it ran on (as a path, the parts' return type)."""
+    return [Path(",".join(str(c) for c in sorted(os.sched_getaffinity(0))))]
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs the affinity API and two cores",
+)
+def test_report_parts_run_on_every_core_when_the_fork_server_was_pinned() -> None:
+    """The benchmark starts fork servers while pinned to one core (a timed round); the
+    report's processes forked from such a server must still get every core (they shared
+    one before: a full run's report took 91 s instead of 35 s)."""
+    from multiprocessing import forkserver
+
+    from walkqp.bench.solving import fresh_fork_server
+    from walkqp.report.index import _run_parts
+
+    cores = sorted(os.sched_getaffinity(0))
+    fresh_fork_server()
+    os.sched_setaffinity(0, {cores[0]})
+    try:
+        forkserver.ensure_running()  # a fork server started by a pinned process
+    finally:
+        os.sched_setaffinity(0, set(cores))
+    try:
+        got = _run_parts([(_affinity_part, ()), (_affinity_part, ())], 2)
+    finally:
+        fresh_fork_server()  # later users start an unpinned one
+    assert {str(p) for p in got} == {",".join(str(c) for c in cores)}

@@ -22,6 +22,7 @@ up to the paper's window 132.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -232,9 +233,32 @@ def _run_parts(parts: list[tuple[Callable[..., list[Path]], tuple]], jobs: int) 
     from concurrent.futures import ProcessPoolExecutor
 
     method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-    with ProcessPoolExecutor(min(jobs, len(parts)), mp_context=mp.get_context(method)) as pool:
+    getter = getattr(os, "sched_getaffinity", None)
+    cores = set(getter(0)) if getter else None
+    with ProcessPoolExecutor(
+        min(jobs, len(parts)),
+        mp_context=mp.get_context(method),
+        initializer=_on_cores,
+        initargs=(cores,),
+    ) as pool:
         futures = [pool.submit(fn, *args) for fn, args in reversed(parts)][::-1]
         return [p for f in futures for p in f.result()]
+
+
+def _on_cores(cores: set[int] | None) -> None:
+    """A report process's start: run on ``cores`` (this process's cores when the pool began).
+
+    A worker inherits the affinity of the fork server it is forked from, and the
+    benchmark's fork server may have been started while the runner was pinned to one
+    core for a timed round: both report processes then shared that one core (the
+    report of a full run took 91 s instead of 35 s).
+    """
+    setter = getattr(os, "sched_setaffinity", None)
+    if cores and setter is not None:
+        try:
+            setter(0, cores)
+        except OSError:
+            pass
 
 
 def write_report(
