@@ -637,8 +637,10 @@ class IsolatedAdapter:
         outcomes are sent back as soon as they are ready, so the caller makes
         window i's row while the worker solves window i + 1.  The worker never
         waits for the caller between windows: the two wake-ups of a round trip
-        per window (1.6 ms measured per window of a pinned timed round, more
-        than a hot solve) are paid once per run.
+        per window are paid once per run (``tests/chain_cost_probe.py``, pinned
+        worker, 300 nominal windows: the runner's cost beyond the solves falls
+        from 1.2 to 0.83 ms a window for walkqp guess, 1.5 to 0.79 ms for
+        pyqpmad hot, medians of 3 rounds on an idle 2-core EPYC).
 
         Each window has the deadline of :meth:`solve_many`, ``time_limit *
         repeats + margin_s``, counted from the arrival of the window before

@@ -47,8 +47,8 @@ from walkqp.mpc.scenario import Scenario
 
 #: windows a chain solves at once (:meth:`_Chain.run`): a worker is sent that many
 #: windows in one message and solves them back to back, so a window costs no pipe
-#: round trip (1.6 ms of wake-ups per window measured in a pinned timed round, more
-#: than a hot solve); a backend's variants are so side by side 10 windows at a time
+#: round trip (0.4-0.7 ms a window less beyond the solves, tests/chain_cost_probe.py,
+#: more than a hot solve); a backend's variants are so side by side 10 windows at a time
 #: (the 0.2 s of a walk they cover, well under the seconds over which the machine's
 #: speed drifts), and the untimed pool parks for a timed round within one piece
 RUN_WINDOWS = 10
