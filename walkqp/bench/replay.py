@@ -361,7 +361,7 @@ def _pinned_parent() -> Iterator[set[int] | None]:
 
 
 class _Chain:
-    """One combination's pass through the replayed windows, one window per call."""
+    """One combination's pass through the replayed windows, a piece of them per :meth:`run`."""
 
     def __init__(
         self,
@@ -405,10 +405,6 @@ class _Chain:
         first = self.runner.solve_many(before.qp, None, None, 1, 0.0, first=True)[-1]
         self.runner.commit(before.qp, first)
         self.prev, self.prev_qp = (first, before.qp) if first.found else (None, None)
-
-    def step(self, w: Any) -> None:
-        """Solve window ``w`` (``repeat`` times) and record its row: :meth:`run` of one window."""
-        self.run([w])
 
     def run(self, ws: Sequence[Any]) -> None:
         """Solve the windows ``ws`` (consecutive replayed windows) and record their rows.

@@ -41,35 +41,38 @@ def adapter_settings(combo: Combination) -> tuple[str, dict[str, Any]]:
     return spec, extra
 
 
-def chain_run(
-    runner: Any,
-    qps: Sequence[WindowQP],
-    previous: Any,
-    previous_qp: WindowQP | None,
-    repeats: int,
-    budget: float,
-) -> Iterator[list[Any]]:
-    """A run of consecutive windows of one warm/hot chain, one window after another.
+class _WindowByWindow:
+    """What a runner without a faster way does for a run of windows: one after another."""
 
-    Window i is solved from the last outcome of window i - 1 when that one was
-    found (``previous``, ``previous_qp`` for the first), then its last outcome
-    is committed; its outcomes are yielded.  This is what every runner's
-    ``solve_run`` does; an isolated runner does it in its worker
-    (:meth:`walkqp.backends.isolation.IsolatedAdapter.solve_chain`), without a
-    round trip per window.
-    """
-    for qp in qps:
-        outs = runner.solve_many(qp, previous, previous_qp, repeats, budget)
-        out = outs[-1]
-        runner.commit(qp, out)
-        yield outs
-        previous, previous_qp = (out, qp) if out.found else (None, None)
+    def solve_run(
+        self,
+        qps: Sequence[WindowQP],
+        previous: Any,
+        previous_qp: WindowQP | None,
+        repeats: int,
+        budget: float,
+    ) -> Iterator[list[Any]]:
+        """A run of consecutive windows of one warm/hot chain, one window after another.
+
+        Window i is solved from the last outcome of window i - 1 when that one was
+        found (``previous``, ``previous_qp`` for the first), then its last outcome
+        is committed; its outcomes are yielded.  Every runner's ``solve_run`` does
+        this; an isolated runner does it in its worker
+        (:meth:`walkqp.backends.isolation.IsolatedAdapter.solve_chain`), without a
+        round trip per window.
+        """
+        for qp in qps:
+            outs = self.solve_many(qp, previous, previous_qp, repeats, budget)
+            out = outs[-1]
+            self.commit(qp, out)
+            yield outs
+            previous, previous_qp = (out, qp) if out.found else (None, None)
 
 
 # ------------------------------------------------------------------ adapters
 
 
-class _InProcess:
+class _InProcess(_WindowByWindow):
     """Runs an adapter in this process, each solve timed by the harness clock, GC off.
 
     Every runner's ``solve_many`` takes ``first``: the untimed priming solve of a
@@ -94,16 +97,6 @@ class _InProcess:
         first: bool = False,
     ) -> list[Any]:
         return solve_repeats(self.adapter, qp, previous, previous_qp, repeats, budget)
-
-    def solve_run(
-        self,
-        qps: Sequence[WindowQP],
-        previous: Any,
-        previous_qp: WindowQP | None,
-        repeats: int,
-        budget: float,
-    ) -> Iterator[list[Any]]:
-        return chain_run(self, qps, previous, previous_qp, repeats, budget)
 
     def commit(self, qp: WindowQP, outcome: Any) -> None:
         self.adapter.commit(qp, outcome)
@@ -254,7 +247,7 @@ class _Formed:
         repeats: int,
         budget: float,
     ) -> Iterator[list[Any]]:
-        """:func:`chain_run` on the formed windows: all formed first, outcomes mapped to U."""
+        """The inner runner's ``solve_run`` on the formed windows (all formed first), mapped to U."""
         prev = self.raw(previous, previous_qp)
         prev_F = self.form(previous_qp)
         Fs = [self.form(qp) for qp in qps]
@@ -272,7 +265,7 @@ class _Formed:
         self.inner.close()
 
 
-class _Unbuildable:
+class _Unbuildable(_WindowByWindow):
     """Stands in for an adapter whose factory failed: every solve is a failed outcome."""
 
     def __init__(self, reason: str) -> None:
@@ -291,16 +284,6 @@ class _Unbuildable:
         first: bool = False,
     ) -> list[Any]:
         return [backends.SolveOutcome.failure("error", self.reason)]
-
-    def solve_run(
-        self,
-        qps: Sequence[WindowQP],
-        previous: Any,
-        previous_qp: WindowQP | None,
-        repeats: int,
-        budget: float,
-    ) -> Iterator[list[Any]]:
-        return chain_run(self, qps, previous, previous_qp, repeats, budget)
 
     def commit(self, qp: WindowQP, outcome: Any) -> None:
         pass
