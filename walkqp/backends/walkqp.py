@@ -383,8 +383,8 @@ class HomegrownAdapter:
         The guess is :func:`walkqp.solver.hotstart.guess_free_steps` (the sliding
         guess with the step rows).  Its first subproblem runs in the window's row
         structure (:func:`walkqp.solver.freestruct.solve_free_working_set`: the
-        working rows of ``C L^-T`` from per-sequence tables, O(n) a row, every row
-        checked through ``Pzu``; the dense G is never read, so a window built with
+        Schur complement ``C P^-1 C'`` and ``P^-1 C'`` from per-sequence tables of
+        one axis, O(1) an entry and O(N) a row, every row checked through ``Pzu``; the dense G is never read, so a window built with
         ``lazy_G`` never forms it), with the tolerances of :func:`first_iteration`;
         when it is optimal the answer is final (one iteration, no change), refined
         once on the same factor.  Otherwise the dense method runs from the guess
@@ -402,7 +402,7 @@ class HomegrownAdapter:
         """
         wall0 = time.perf_counter_ns()
         oracle = self._oracle_set(qp) if self.variant in ("oracle", "floor") else None
-        fast = self.free_structured and getattr(qp.precomputed, "ZL", None) is not None
+        fast = self.free_structured and getattr(qp.precomputed, "ZD", None) is not None
         if self.variant == "floor":
             t0 = time.perf_counter_ns()
             if fast:

@@ -77,14 +77,20 @@ def window_numbers(
         normals[r, 0] = nx
         normals[r, 1] = ny
         h[r] = tab_b[g] - (nx * Z0[ks, 0] + ny * Z0[ks, 1])
+    # Pvu' ev and Pzu' ez by rows of the lower triangles (contiguous): each sum still
+    # adds its terms in the order of the samples
+    sv = np.zeros((2, N))
+    sz = np.zeros((2, N))
+    for i in range(N):
+        evx, evy, ezx, ezy = ev[i, 0], ev[i, 1], ez[i, 0], ez[i, 1]
+        for j in range(i + 1):
+            sv[0, j] += Pvu[i, j] * evx
+            sv[1, j] += Pvu[i, j] * evy
+            sz[0, j] += Pzu[i, j] * ezx
+            sz[1, j] += Pzu[i, j] * ezy
     for a in range(2):
         for j in range(N):
-            sv = 0.0
-            sz = 0.0
-            for i in range(j, N):  # Pvu, Pzu lower triangular
-                sv += Pvu[i, j] * ev[i, a]
-                sz += Pzu[i, j] * ez[i, a]
-            q[a * N + j] = alpha * sv + beta * sz
+            q[a * N + j] = alpha * sv[a, j] + beta * sz[a, j]
         for j in range(m_f):
             q[2 * N + a * m_f + j] = 0.0
         for i in range(N):

@@ -90,6 +90,7 @@ import math
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -106,9 +107,10 @@ from walkqp.mpc.window import SamplingData, precompute
 ROW_ZMP, ROW_STEP = 0, 1
 
 
-@dataclass(frozen=True)
-class Foot:
-    """A foot on the ground: its id in the timeline, side, centre (m) and yaw (rad)."""
+class Foot(NamedTuple):
+    """A foot on the ground: its id in the timeline, side, centre (m) and yaw (rad).
+
+    (A named tuple: the replay makes one per placed foot in every timed rebuild.)"""
 
     id: int
     side: str
@@ -152,11 +154,16 @@ class FreeStepData:
     chol, chol_inv, Hinv : its lower Cholesky factor L, L^-1 and H^-1.
     Pzu_inv, Pzu_inv_Pzs : for U0 = Pzu^-1 (Z^f - Pzs x_hat) (eq. 14).
     alpha, beta, com_height, gravity : the weights and the model's h and g.
-    ZL : (2, N, n) ``[Pzu 0 0 0] L^-T`` and ``[0 Pzu 0 0] L^-T``: the ZMP of sample k,
-        per axis, as a row in ``u = L' x`` (the structured solve,
-        :mod:`walkqp.solver.freestruct`).
-    FL : (2, m_f + 1, n) the rows ``e_{2N+j}' L^-T`` and ``e_{2N+m_f+j}' L^-T`` of the
-        step positions F^x_j, F^y_j in u, and a zero row m_f (no step).
+    Hb_inv, ZD, QZ, FD, ZF, FF : the tables of the structured solve
+        (:mod:`walkqp.solver.freestruct`).  P is the same block for both axes,
+        ``P = blockdiag(P_a, P_a)`` in the order [U^x, F^x, U^y, F^y]
+        (:func:`free_hessian`; :func:`free_data` checks it), so with
+        ``B = P_a^-1`` ((N + m_f) square, ``Hb_inv``) and a row written per axis
+        as ``a_c E_c``, ``E_c = zmp_c [Pzu_{k_c}, 0] + e_{N+j+} - e_{N+j-}``:
+        ``ZD = [Pzu 0] B`` (N, N + m_f), ``QZ = Pzu B_UU Pzu'`` (N, N),
+        ``FD`` (m_f + 1, N + m_f) the step rows of B, ``ZF`` (N, m_f + 1) the
+        step columns of ZD and ``FF`` (m_f + 1, m_f + 1) the step block of B,
+        each with a zero row / column m_f (no step).
     """
 
     sampling_id: int
@@ -173,8 +180,12 @@ class FreeStepData:
     beta: float
     com_height: float
     gravity: float
-    ZL: np.ndarray | None = None
-    FL: np.ndarray | None = None
+    Hb_inv: np.ndarray | None = None
+    ZD: np.ndarray | None = None
+    QZ: np.ndarray | None = None
+    FD: np.ndarray | None = None
+    ZF: np.ndarray | None = None
+    FF: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -208,12 +219,7 @@ def free_data(
     n = H.shape[0]
     Linv = scipy.linalg.solve_triangular(L, np.eye(n), lower=True)
     N, m = select.shape
-    LinvT = Linv.T
-    Pzu = base.pred.Pzu
-    ZL = np.stack([Pzu @ LinvT[:N], Pzu @ LinvT[N : 2 * N]])
-    FL = np.zeros((2, m + 1, n))
-    FL[0, :m] = LinvT[2 * N : 2 * N + m]
-    FL[1, :m] = LinvT[2 * N + m :]
+    tables = axis_tables(H, base.pred.Pzu, m)
     return FreeStepData(
         sampling_id=sampling_id,
         intervals=base.intervals,
@@ -229,9 +235,45 @@ def free_data(
         beta=float(beta),
         com_height=base.com_height,
         gravity=base.gravity,
-        ZL=ZL,
-        FL=FL,
+        **tables,
     )
+
+
+def axis_tables(H: np.ndarray, Pzu: np.ndarray, m: int) -> dict[str, np.ndarray]:
+    """The per-axis tables of the structured solve (``FreeStepData``: Hb_inv, ZD, QZ, FD, ZF, FF).
+
+    With ``P = blockdiag(P_a, P_a)`` in the order [U^x, F^x, U^y, F^y] and
+    ``B = P_a^-1``: ``ZD = [Pzu 0] B``, ``QZ = ZD_U Pzu'``, ``FD = B_F`` (the step
+    rows of B), ``ZF = ZD_F``, ``FF = B_FF``, padded with a zero row / column for
+    "no step".  Raises ValueError when H is not that block form (the axes coupled or
+    weighted differently), which :func:`free_hessian` never builds.
+    """
+    N = Pzu.shape[0]
+    ax = np.r_[0:N, 2 * N : 2 * N + m]
+    ay = np.r_[N : 2 * N, 2 * N + m : 2 * N + 2 * m]
+    Pa = H[np.ix_(ax, ax)]
+    if not (np.array_equal(Pa, H[np.ix_(ay, ay)]) and not np.any(H[np.ix_(ax, ay)])):
+        raise ValueError("the free-step Hessian is not the same block on both axes")
+    La = np.linalg.cholesky(Pa)
+    Lainv = scipy.linalg.solve_triangular(La, np.eye(N + m), lower=True)
+    B = Lainv.T @ Lainv
+    B = (B + B.T) / 2
+    ZD = Pzu @ B[:N]
+    FD = np.zeros((m + 1, N + m))
+    FD[:m] = B[N:]
+    ZF = np.zeros((N, m + 1))
+    ZF[:, :m] = ZD[:, N:]
+    FF = np.zeros((m + 1, m + 1))
+    FF[:m, :m] = B[N:, N:]
+    QZ = ZD[:, :N] @ Pzu.T
+    return {
+        "Hb_inv": np.ascontiguousarray(B),
+        "ZD": np.ascontiguousarray(ZD),
+        "QZ": np.ascontiguousarray((QZ + QZ.T) / 2),
+        "FD": FD,
+        "ZF": ZF,
+        "FF": FF,
+    }
 
 
 class FreeStepPlan:
@@ -795,7 +837,9 @@ class FreeStepBuilder:
         foot = plan.foot
         # the placed feet as rows of one array (a zero row last: no foot)
         fl = [placed[i] for i in pat.placed_ids]
-        Pa = np.array([[f.x, f.y] for f in fl] + [[0.0, 0.0]])
+        placed_arr = np.array([(f.id, f.x, f.y, f.yaw) for f in fl], dtype=float).reshape(-1, 4)
+        Pa = np.zeros((len(fl) + 1, 2))
+        Pa[:-1] = placed_arr[:, 1:3]
         slot = pat.slot
         # per run: the polygon's normals and offsets (a table)
         tab_n, tab_b = [], []
@@ -862,7 +906,6 @@ class FreeStepBuilder:
                 row_normal[r0 : r0 + c] = a
                 h[r0 : r0 + c] = st.reach.offsets + a @ Pa[i]
             r0 += c
-        placed_arr = np.array([[f.id, f.x, f.y, f.yaw] for f in fl])
         make_G = partial(free_rows_G, pred.Pzu, row_sample, row_normal, rows.step_entries, n)
         layout = WindowLayout(
             intervals=d.intervals,

@@ -7,37 +7,49 @@ and two kinds of rows, both of the form
     kinematic row r:  a_r . (F_{j_r} - f_{p_r})  <= h_r
 
 (f_j = F_j for a free step, 0 for a placed foot, whose position is in h_r).
-With P = L L' (``qp.precomputed.chol``) and u = L' x the subproblem on a
-working set W, ``min 1/2 x'Px + q'x  s.t.  C x = d``, is
+P is one block for both axes, ``P = blockdiag(P_a, P_a)`` in the order [U^x,
+F^x, U^y, F^y] (:func:`walkqp.mpc.freesteps.free_hessian`: the objective weighs
+the axes alike and couples them nowhere), so a row is ``a_r E_r`` per axis,
 
-    min 1/2 |u|^2 + w'u  s.t.  M u = d,     w = L^-1 q,   M = C L^-T,
+    E_r = zmp_r [Pzu_{k_r}, 0] + e_{N+j+} - e_{N+j-}        (an (N + m_f)-vector)
 
-solved by ``S = M M'`` (the Schur complement C P^-1 C' of
-:func:`walkqp.solver.equality.solve_equality`), ``S mu = M w + d`` (LAPACK
-``dposv``), ``u = M' mu - w``, ``x = L^-T u`` and the multipliers
-``lambda = -mu`` (``P x + q + C' lambda = 0``).  A row of M is not a row of the
-dense ``G L^-T`` (O(n^2) each) but, with the per-sequence tables of
-:class:`walkqp.mpc.freesteps.FreeStepData` ``ZL = [Pzu 0 0 0] L^-T, [0 Pzu 0 0] L^-T``
-and ``FL`` (the rows of L^-T of the step variables),
+(j+ / j- the step it adds / subtracts, none for a ZMP row's j+ or a placed
+foot).  The range-space solve of :func:`walkqp.solver.equality.solve_equality`
+on a working set W, ``min 1/2 x'Px + q'x  s.t.  C x = d``,
 
-    M_r = [ZMP] (a_x ZL_x[k_r] + a_y ZL_y[k_r]) + a_x (FL_x[j+] - FL_x[j-]) + a_y (FL_y[j+] - FL_y[j-])
+    x_n = P^-1 q,   S mu = C x_n + d,   x = -x_n + P^-1 C' mu,   lambda = -mu,
 
-(O(n) per row).  Independence is the rule of :mod:`walkqp.solver.dependence`
-on the pivots of S.  The optimality test is :func:`walkqp.solver.equality.first_iteration`'s,
-with the same tolerances: G x - h <= feas_tol on every row, G_W x - h_W >=
--feas_tol, lambda >= -dual_tol max(1, |lambda|_inf); G x is computed in the
-structure (``Pzu [U^x U^y]`` once, a gather by sample and step, a dot with
-the normals).  When the set is optimal, one step of iterative refinement on
-the KKT system keeps the active rows to rounding (the multipliers reach 1e4,
-so the duality gap |sum z_i (h_i - G_i x)| needs them to ~1e-14):
-``r = d - C x``, ``delta = S^-1 r`` with the same factor, ``u += M' delta``,
-``lambda -= delta`` (stationarity holds by construction, and now C x = d to
-rounding).
+then needs no product with a dense C or P^-1.  With ``B = P_a^-1`` and the
+tables of :class:`walkqp.mpc.freesteps.FreeStepData` (``ZD = [Pzu 0] B``,
+``QZ = Pzu B_UU Pzu'``, ``FD`` / ``ZF`` / ``FF`` the step rows, columns and block
+of B and ZD, zero for "no step"), found once per (sequence, step pattern):
+
+* ``S_cd = (a_c . a_d) E_c B E_d'``, each a sum of O(1) table entries
+  (``QZ[k_c, k_d]`` for two ZMP rows, ``ZF`` across kinds, ``FF`` for the steps);
+* ``x_n = B [q^x_U, q^x_F]`` and the same for y: one (N + m_f)-square product per axis;
+* ``C_c x_n = a_c . (zmp_c Pzu_{k_c} U_n + F_n[j+] - F_n[j-])``, O(k_c) a row;
+* ``P^-1 C' mu = sum_c mu_c a_c D_c`` per axis, ``D_c = E_c B = zmp_c ZD[k_c] +
+  FD[j+] - FD[j-]``, O(N + m_f) a row.
+
+Independence is the rule of :mod:`walkqp.solver.dependence` on the pivots of
+S (the compiled kernels of :mod:`walkqp.solver.compiled` form S the same way,
+from ``Q = Pzu B Pzu'``).  The optimality test is
+:func:`walkqp.solver.equality.first_iteration`'s, with the same tolerances:
+G x - h <= feas_tol on every row, G_W x - h_W >= -feas_tol, lambda >=
+-dual_tol max(1, |lambda|_inf); G x is computed in the structure (``Pzu [U^x
+U^y]`` once, a gather by sample and step, a dot with the normals).  When the
+set is optimal, one step of iterative refinement on the KKT system keeps the
+active rows to rounding (the multipliers reach 1e4, so the duality gap
+|sum z_i (h_i - G_i x)| needs them to ~1e-14): ``r = d - C x``, ``delta = S^-1
+r`` with the same factor, ``x += P^-1 C' delta``, ``lambda -= delta``
+(stationarity holds by construction, and now C x = d to rounding).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -48,6 +60,8 @@ from walkqp.solver.dependence import DEP_TOL, threshold
 #: the kernel's verdicts: optimal; x_W feasible but a multiplier negative (a start);
 #: x_W infeasible (or a working row off); the rows dependent by the rule
 OPTIMAL, NEGATIVE, INFEASIBLE, SINGULAR = 0, 1, 2, 3
+#: an index of the working set outside [0, m) (solve_free_working_set raises)
+OUT_OF_RANGE = 4
 _ROW_ZMP = 0
 #: reassociation and contraction for the dot products, but NaN and inf keep their meaning
 _FAST = {"reassoc", "contract", "nsz", "arcp"}
@@ -59,7 +73,7 @@ class FreeRows:
 
     ``zmp`` (m,) 1.0 on a ZMP row, 0.0 on a kinematic row; ``normals`` (m, 2);
     ``sample`` (m,) k_r; ``plus``, ``minus`` (m,) the step j+ (+a) and j- (-a) of
-    each row, m_f for none (the zero row of ``FL``).
+    each row, m_f for none (the zero row of ``FD``).
     """
 
     zmp: np.ndarray
@@ -113,9 +127,12 @@ def row_products(qp, rows: FreeRows, x: np.ndarray) -> np.ndarray:  # noqa: ANN0
 def _free_first(
     q,
     h,
-    Linv,
-    ZL,
-    FL,
+    Hb,
+    ZD,
+    QZ,
+    FD,
+    ZF,
+    FF,
     Pzu,
     kind,
     foot,
@@ -139,14 +156,22 @@ def _free_first(
     k = W.shape[0]
     N = Pzu.shape[0]
     m_f = steps.shape[0]
-    ZLx, ZLy, FLx, FLy = ZL[0], ZL[1], FL[0], FL[1]
+    nb = N + m_f
+    x = np.zeros(n)
+    lam = np.empty(k)
+    z = np.zeros(m)
+    for i in range(k):
+        if W[i] < 0 or W[i] >= m:
+            return OUT_OF_RANGE, x, lam, z, np.nan
+    if k > n:
+        return SINGULAR, x, lam, z, np.nan
     prev_var = np.full(m_f + 1, m_f, np.int64)
     for j in range(m_f):
         p = prev_of[steps[j]]
         for i in range(m_f):
             if steps[i] == p:
                 prev_var[j] = i
-    # each row's steps j+ / j- (m_f: none) and its ZMP flag
+    # each row's steps j+ / j- (m_f: none)
     plus = np.empty(m, np.int64)
     minus = np.empty(m, np.int64)
     for r in range(m):
@@ -160,52 +185,74 @@ def _free_first(
         else:
             plus[r] = v
             minus[r] = prev_var[v]
-    # w = L^-1 q (L^-1 lower triangular)
-    w = np.zeros(n)
-    for i in range(n):
+    # q and x_n = B q per axis, in the order [U, F]
+    qx = np.empty(nb)
+    qy = np.empty(nb)
+    for i in range(N):
+        qx[i] = q[i]
+        qy[i] = q[N + i]
+    for j in range(m_f):
+        qx[N + j] = q[2 * N + j]
+        qy[N + j] = q[2 * N + m_f + j]
+    xnx = np.empty(nb)
+    xny = np.empty(nb)
+    for i in range(nb):
         a = 0.0
-        for j in range(i + 1):
-            a += Linv[i, j] * q[j]
-        w[i] = a
-    # M = C L^-T, t = M w + d
-    M = np.zeros((k, n))
+        b = 0.0
+        for j in range(nb):
+            a += Hb[i, j] * qx[j]
+            b += Hb[i, j] * qy[j]
+        xnx[i] = a
+        xny[i] = b
+    # the working rows: S = C P^-1 C' from the tables, t = C x_n + d
+    zw = np.empty(k)
+    kw = np.empty(k, np.int64)
+    pw = np.empty(k, np.int64)
+    mw = np.empty(k, np.int64)
     t = np.empty(k)
     for i in range(k):
         r = W[i]
-        ax, ay = nrm[r, 0], nrm[r, 1]
-        Mi = M[i]
-        if kind[r] == 0:
-            ks = sample[r]
-            for c in range(n):
-                Mi[c] = ax * ZLx[ks, c] + ay * ZLy[ks, c]
+        ks = sample[r]
         jp, jm = plus[r], minus[r]
-        for c in range(n):
-            Mi[c] += ax * (FLx[jp, c] - FLx[jm, c]) + ay * (FLy[jp, c] - FLy[jm, c])
-        a = h[r]
-        for c in range(n):
-            a += Mi[c] * w[c]
-        t[i] = a
+        kw[i], pw[i], mw[i] = ks, jp, jm
+        cx = 0.0
+        cy = 0.0
+        if kind[r] == 0:
+            zw[i] = 1.0
+            for c in range(ks + 1):
+                cx += Pzu[ks, c] * xnx[c]
+                cy += Pzu[ks, c] * xny[c]
+        else:
+            zw[i] = 0.0
+        if jp < m_f:
+            cx += xnx[N + jp]
+            cy += xny[N + jp]
+        if jm < m_f:
+            cx -= xnx[N + jm]
+            cy -= xny[N + jm]
+        t[i] = h[r] + nrm[r, 0] * cx + nrm[r, 1] * cy
     S = np.empty((k, k))
     for i in range(k):
+        ri = W[i]
         for j in range(i + 1):
-            a = 0.0
-            for c in range(n):
-                a += M[i, c] * M[j, c]
-            S[i, j] = a
-    lam = np.empty(k)
-    x = np.zeros(n)
+            rj = W[j]
+            e = zw[i] * zw[j] * QZ[kw[i], kw[j]]
+            e += zw[i] * (ZF[kw[i], pw[j]] - ZF[kw[i], mw[j]])
+            e += zw[j] * (ZF[kw[j], pw[i]] - ZF[kw[j], mw[i]])
+            e += FF[pw[i], pw[j]] - FF[pw[i], mw[j]] - FF[mw[i], pw[j]] + FF[mw[i], mw[j]]
+            S[i, j] = (nrm[ri, 0] * nrm[rj, 0] + nrm[ri, 1] * nrm[rj, 1]) * e
     g = np.empty(m)
-    z = np.zeros(m)
     if not _cholesky(S, k, thr):
         return SINGULAR, x, lam, z, np.nan
     mu = t.copy()
     _chol_solve(S, k, mu)
-    u = -w
+    # x = -x_n + P^-1 C' mu: per axis -x_n + sum_i mu_i a_i D_i
+    ux = -xnx
+    uy = -xny
+    _add_rows(ZD, FD, W, nrm, zw, kw, pw, mw, mu, ux, uy)
     for i in range(k):
-        for c in range(n):
-            u[c] += M[i, c] * mu[i]
         lam[i] = -mu[i]
-    _lt_product(Linv, u, x)
+    _assemble(ux, uy, N, m_f, x)
     _rows(x, h, Pzu, kind, sample, nrm, plus, minus, N, m_f, g)
     if check:
         for r in range(m):
@@ -228,9 +275,8 @@ def _free_first(
         _chol_solve(S, k, delta)
         for i in range(k):
             lam[i] -= delta[i]
-            for c in range(n):
-                u[c] += M[i, c] * delta[i]
-        _lt_product(Linv, u, x)
+        _add_rows(ZD, FD, W, nrm, zw, kw, pw, mw, delta, ux, uy)
+        _assemble(ux, uy, N, m_f, x)
     # z on the working rows (a multiplier within dual_tol of 0 is 0 when checked);
     # 1/2 x'Px + q'x = 1/2 (q'x - lambda'd) with P x = -q - C'lambda and C x = d
     obj = 0.0
@@ -243,13 +289,36 @@ def _free_first(
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
-def _lt_product(Linv, u, x):  # noqa: ANN001, ANN202
-    """x = L^-T u (L^-1 lower triangular, read by rows)."""
-    x[:] = 0.0
-    for i in range(u.shape[0]):
-        ui = u[i]
-        for j in range(i + 1):
-            x[j] += Linv[i, j] * ui
+def _add_rows(ZD, FD, W, nrm, zw, kw, pw, mw, mu, ux, uy):  # noqa: ANN001, ANN202
+    """u_a += sum_i mu_i a_i D_i per axis, with ``D_i = zmp_i ZD[k_i] + FD[j+] - FD[j-]``
+    the row ``E_i P_a^-1`` (module docstring)."""
+    nb = ux.shape[0]
+    for i in range(W.shape[0]):
+        r = W[i]
+        cx = mu[i] * nrm[r, 0]
+        cy = mu[i] * nrm[r, 1]
+        if zw[i] != 0.0:
+            Zi = ZD[kw[i]]
+            for c in range(nb):
+                ux[c] += cx * Zi[c]
+                uy[c] += cy * Zi[c]
+        Fp = FD[pw[i]]
+        Fm = FD[mw[i]]
+        for c in range(nb):
+            d = Fp[c] - Fm[c]
+            ux[c] += cx * d
+            uy[c] += cy * d
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def _assemble(ux, uy, N, m_f, x):  # noqa: ANN001, ANN202
+    """x = [U^x, U^y, F^x, F^y] from the per-axis [U, F] vectors."""
+    for i in range(N):
+        x[i] = ux[i]
+        x[N + i] = uy[i]
+    for j in range(m_f):
+        x[2 * N + j] = ux[N + j]
+        x[2 * N + m_f + j] = uy[N + j]
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
@@ -279,16 +348,24 @@ def _rows(x, h, Pzu, kind, sample, nrm, plus, minus, N, m_f, g):  # noqa: ANN001
         g[r] = nrm[r, 0] * px + nrm[r, 1] * py - h[r]
 
 
-@dataclass(frozen=True)
-class FreeSolve:
+class FreeSolve(NamedTuple):
     """The kernel's answer: ``code`` (OPTIMAL, NEGATIVE, INFEASIBLE, SINGULAR); x and
-    the multipliers of W (None when SINGULAR); z (m,) and the objective when OPTIMAL."""
+    the multipliers of W (None when SINGULAR); z (m,) and the objective when OPTIMAL.
+    (A named tuple: made once per window, in the timed solve.)"""
 
     code: int
     x: np.ndarray | None
     lam: np.ndarray | None
     z: np.ndarray | None = None
     obj: float = float("nan")
+
+
+@lru_cache(maxsize=256)
+def _steps_array(step_foot: tuple[int, ...]) -> np.ndarray:
+    """``step_foot`` as the int64 array the kernel reads (shared: never written)."""
+    a = np.array(step_foot, dtype=np.int64)
+    a.setflags(write=False)
+    return a
 
 
 def solve_free_working_set(
@@ -306,25 +383,23 @@ def solve_free_working_set(
     ``check=False``: the bare equality solve (the floor), refined, without the
     tests (OPTIMAL unless SINGULAR).  See the module docstring for the math and
     :func:`walkqp.solver.equality.first_iteration` for the verdicts, which
-    this follows with the same tolerances.
+    this follows with the same tolerances.  More rows than variables are
+    dependent (SINGULAR); an index outside [0, m) raises ValueError.
     """
-    W = np.asarray(working_set, dtype=np.intp).reshape(-1)
-    m = qp.h.shape[0]
-    if W.shape[0]:
-        wl = W.tolist()
-        if min(wl) < 0 or max(wl) >= m:
-            raise ValueError(f"working_set index out of range [0, {m})")
-        if len(wl) > qp.q.shape[0]:
-            return FreeSolve(SINGULAR, None, None)
+    W = working_set
+    if not (type(W) is np.ndarray and W.dtype == np.intp and W.ndim == 1):
+        W = np.asarray(W, dtype=np.intp).reshape(-1)
     d = qp.precomputed
     lay = qp.layout
     code, x, lam, z, obj = _free_first(
-        qp.q, qp.h, d.chol_inv, d.ZL, d.FL, d.pred.Pzu, lay.row_kind, lay.row_foot,
-        lay.row_sample, lay.row_normal, np.array(lay.step_foot, dtype=np.int64),
+        qp.q, qp.h, d.Hb_inv, d.ZD, d.QZ, d.FD, d.ZF, d.FF, d.pred.Pzu, lay.row_kind,
+        lay.row_foot, lay.row_sample, lay.row_normal, _steps_array(lay.step_foot),
         qp.geometry.prev_array, W, feas_tol, dual_tol, threshold(dep_tol), check, refine,
     )  # fmt: skip
     if code == SINGULAR:
         return FreeSolve(SINGULAR, None, None)
+    if code == OUT_OF_RANGE:
+        raise ValueError(f"working_set index out of range [0, {qp.h.shape[0]})")
     if code != OPTIMAL:
         return FreeSolve(code, x, lam)
     return FreeSolve(OPTIMAL, x, lam, z, obj)
