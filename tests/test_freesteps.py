@@ -7,12 +7,11 @@ import pytest
 
 from walkqp.backends.walkqp import make_adapter
 from walkqp.mpc.closedloop import StepResult, make_builder, quadprog_solver, rollout
+from walkqp.mpc.footplan import Foot, rotation
 from walkqp.mpc.freesteps import (
     ROW_STEP,
     ROW_ZMP,
-    Foot,
     FreeStepBuilder,
-    rotation,
     step_violation,
     zmp_violation,
 )

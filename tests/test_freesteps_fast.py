@@ -15,14 +15,8 @@ import pytest
 
 from walkqp.backends.walkqp import make_adapter
 from walkqp.mpc.closedloop import rollout
-from walkqp.mpc.freesteps import (
-    ROW_STEP,
-    ROW_ZMP,
-    Foot,
-    FreeStepBuilder,
-    rotation,
-    small_hull,
-)
+from walkqp.mpc.footplan import Foot, rotation
+from walkqp.mpc.freesteps import ROW_STEP, ROW_ZMP, FreeStepBuilder, small_hull
 from walkqp.mpc.lazy import is_built
 from walkqp.mpc.qp import WindowLayout, WindowQP
 from walkqp.mpc.scenario import load_scenario

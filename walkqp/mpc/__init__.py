@@ -17,8 +17,10 @@ module             what it holds
 ``partial``        partial condensing in blocks of M stages
 ``assembly``       what a form fills in: shared matrices, the state's affine part
 ``forms``          formulation names, :class:`FormedQP`, :class:`FormBuilder`
+``footplan``       the plan of a free-footstep walk: placed feet, yaws fixed before
+                   the QP, reach polygons, each phase's support polygon
 ``freesteps``      automatic footstep placement (Herdt et al. 2010): the windows
-                   whose next footsteps are variables, with reach polygons
+                   whose next footsteps are variables, their precomputation and build
 ``freekernel``     a free-step window's state-dependent h and q, and its dense G, compiled
 ``closedloop``     the receding-horizon loop: pushes, falls, infeasible windows,
                    free steps placed at touchdown

@@ -35,7 +35,8 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from walkqp.mpc.freesteps import Foot, FreeStepBuilder, planned_feet
+from walkqp.mpc.footplan import Foot
+from walkqp.mpc.freesteps import FreeStepBuilder, planned_feet
 from walkqp.mpc.gait import Phase, Polygon, Timeline, build_timeline
 from walkqp.mpc.model import step, transition, zmp
 from walkqp.mpc.qp import WindowQP
