@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MPLBACKEND := Agg
 
-.PHONY: bench test test-kernels lint quick closed-loop scale sweep realtime clean
+.PHONY: bench bench-walks test test-kernels lint quick closed-loop scale sweep realtime clean
 
 $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,13 @@ $(STAMP): pyproject.toml native/qpoases_shim/src/qpoases_shim.cpp
 # The wall time of the committed run is in results/README.md.
 bench: $(STAMP)
 	$(BIN)/walkqp-bench --scenario nominal --scenario perturbed --scenario variable --scenario variable-perturbed --scenario fast --scenario turning --scenario free-steps --solvers default --time-limit 0.02 --out results
+
+# The two perturbed walks of issue 21 (turning-perturbed, free-steps-perturbed: the
+# perturbed scenario's push on a turning walk and on free footsteps) with make bench's
+# flags, into the same results/ (the report then covers all nine built-in walks but
+# push-strong): kept out of make bench, whose budget is 15 minutes; about 4 minutes.
+bench-walks: $(STAMP)
+	$(BIN)/walkqp-bench --scenario turning-perturbed --scenario free-steps-perturbed --solvers default --time-limit 0.02 --out results
 
 quick: $(STAMP)
 	$(BIN)/walkqp-bench --scenario all --quick --solvers quick --out results-quick

@@ -289,6 +289,29 @@ def test_structured_solve_is_the_dense_method(reference, variant):
         assert m.success and m.duality_gap < 1e-9, (name, m)
 
 
+def test_kernel_takes_windows_from_a_pipe_and_from_this_process(reference):
+    """The kernel's two signatures (layout arrays read-only as built here, writable after a
+    pipe) and a mix of both give the same answer, and nothing is compiled in the call."""
+    import pickle
+
+    from walkqp.solver.freestruct import OPTIMAL, _free_first, solve_free_working_set
+
+    w = reference.windows[120]
+    qp = w.qp
+    assert not qp.layout.row_kind.flags.writeable  # built in this process
+    piped = pickle.loads(pickle.dumps(qp))
+    assert piped.layout.row_kind.flags.writeable
+    mixed = pickle.loads(pickle.dumps(qp))
+    mixed.layout.row_foot.flags.writeable = False
+    before = len(_free_first.overloads)
+    act = np.sort(np.asarray(w.active, dtype=np.intp))
+    answers = [solve_free_working_set(q, act) for q in (qp, piped, mixed)]
+    assert len(_free_first.overloads) == before == 2
+    for a in answers:
+        assert a.code == OPTIMAL
+        assert np.array_equal(a.x, answers[0].x) and np.array_equal(a.lam, answers[0].lam)
+
+
 def test_guess_on_lazy_windows_never_forms_G(reference):
     """walkqp's path: a window built with lazy_G is solved without its dense G when the
     guess is optimal (the structured kernel reads the layout), with the same answer."""

@@ -52,9 +52,17 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
-from walkqp.solver.compiled import _chol_solve, _cholesky
+from walkqp.solver.compiled import (
+    F1,
+    F2,
+    I1,
+    LAYOUT_I1,
+    _chol_solve,
+    _cholesky,
+    signatures,
+)
 from walkqp.solver.dependence import DEP_TOL, threshold
 
 #: the kernel's verdicts: optimal; x_W feasible but a multiplier negative (a start);
@@ -124,6 +132,77 @@ def row_products(qp, rows: FreeRows, x: np.ndarray) -> np.ndarray:  # noqa: ANN0
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
+def _add_rows(ZD, FD, W, nrm, zw, kw, pw, mw, mu, ux, uy):  # noqa: ANN001, ANN202
+    """u_a += sum_i mu_i a_i D_i per axis, with ``D_i = zmp_i ZD[k_i] + FD[j+] - FD[j-]``
+    the row ``E_i P_a^-1`` (module docstring)."""
+    nb = ux.shape[0]
+    for i in range(W.shape[0]):
+        r = W[i]
+        cx = mu[i] * nrm[r, 0]
+        cy = mu[i] * nrm[r, 1]
+        if zw[i] != 0.0:
+            Zi = ZD[kw[i]]
+            for c in range(nb):
+                ux[c] += cx * Zi[c]
+                uy[c] += cy * Zi[c]
+        Fp = FD[pw[i]]
+        Fm = FD[mw[i]]
+        for c in range(nb):
+            d = Fp[c] - Fm[c]
+            ux[c] += cx * d
+            uy[c] += cy * d
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def _assemble(ux, uy, N, m_f, x):  # noqa: ANN001, ANN202
+    """x = [U^x, U^y, F^x, F^y] from the per-axis [U, F] vectors."""
+    for i in range(N):
+        x[i] = ux[i]
+        x[N + i] = uy[i]
+    for j in range(m_f):
+        x[2 * N + j] = ux[N + j]
+        x[2 * N + m_f + j] = uy[N + j]
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def _rows(x, h, Pzu, kind, sample, nrm, plus, minus, N, m_f, g):  # noqa: ANN001, ANN202
+    """g = G x - h in the structure: Z = Pzu [U^x U^y] (Pzu lower triangular)."""
+    Zx = np.empty(N)
+    Zy = np.empty(N)
+    for i in range(N):
+        a = 0.0
+        b = 0.0
+        for j in range(i + 1):
+            a += Pzu[i, j] * x[j]
+            b += Pzu[i, j] * x[N + j]
+        Zx[i] = a
+        Zy[i] = b
+    Fx = np.zeros(m_f + 1)
+    Fy = np.zeros(m_f + 1)
+    for j in range(m_f):
+        Fx[j] = x[2 * N + j]
+        Fy[j] = x[2 * N + m_f + j]
+    for r in range(h.shape[0]):
+        px = Fx[plus[r]] - Fx[minus[r]]
+        py = Fy[plus[r]] - Fy[minus[r]]
+        if kind[r] == 0:
+            px += Zx[sample[r]]
+            py += Zy[sample[r]]
+        g[r] = nrm[r, 0] * px + nrm[r, 1] * py - h[r]
+
+
+#: the kernel's two signatures (:func:`walkqp.solver.compiled.signatures`): the layout's
+#: integer arrays (row kind, foot, sample, the steps) all writable (after a pipe) or all
+#: read-only (built in this process); compiled or loaded from numba's cache at import,
+#: never in a timed solve
+_FREE_SIGNATURES = signatures(
+    types.Tuple((types.int64, F1, F1, F1, types.float64)),
+    F1, F1, F2, F2, F2, F2, F2, F2, F2, LAYOUT_I1, LAYOUT_I1, LAYOUT_I1, F2, LAYOUT_I1, I1,
+    I1, types.float64, types.float64, types.float64, types.boolean, types.boolean,
+)  # fmt: skip
+
+
+@njit(_FREE_SIGNATURES, cache=True, nogil=True, fastmath=_FAST)
 def _free_first(
     q,
     h,
@@ -288,66 +367,6 @@ def _free_first(
     return OPTIMAL, x, lam, z, 0.5 * obj
 
 
-@njit(cache=True, nogil=True, fastmath=_FAST)
-def _add_rows(ZD, FD, W, nrm, zw, kw, pw, mw, mu, ux, uy):  # noqa: ANN001, ANN202
-    """u_a += sum_i mu_i a_i D_i per axis, with ``D_i = zmp_i ZD[k_i] + FD[j+] - FD[j-]``
-    the row ``E_i P_a^-1`` (module docstring)."""
-    nb = ux.shape[0]
-    for i in range(W.shape[0]):
-        r = W[i]
-        cx = mu[i] * nrm[r, 0]
-        cy = mu[i] * nrm[r, 1]
-        if zw[i] != 0.0:
-            Zi = ZD[kw[i]]
-            for c in range(nb):
-                ux[c] += cx * Zi[c]
-                uy[c] += cy * Zi[c]
-        Fp = FD[pw[i]]
-        Fm = FD[mw[i]]
-        for c in range(nb):
-            d = Fp[c] - Fm[c]
-            ux[c] += cx * d
-            uy[c] += cy * d
-
-
-@njit(cache=True, nogil=True, fastmath=_FAST)
-def _assemble(ux, uy, N, m_f, x):  # noqa: ANN001, ANN202
-    """x = [U^x, U^y, F^x, F^y] from the per-axis [U, F] vectors."""
-    for i in range(N):
-        x[i] = ux[i]
-        x[N + i] = uy[i]
-    for j in range(m_f):
-        x[2 * N + j] = ux[N + j]
-        x[2 * N + m_f + j] = uy[N + j]
-
-
-@njit(cache=True, nogil=True, fastmath=_FAST)
-def _rows(x, h, Pzu, kind, sample, nrm, plus, minus, N, m_f, g):  # noqa: ANN001, ANN202
-    """g = G x - h in the structure: Z = Pzu [U^x U^y] (Pzu lower triangular)."""
-    Zx = np.empty(N)
-    Zy = np.empty(N)
-    for i in range(N):
-        a = 0.0
-        b = 0.0
-        for j in range(i + 1):
-            a += Pzu[i, j] * x[j]
-            b += Pzu[i, j] * x[N + j]
-        Zx[i] = a
-        Zy[i] = b
-    Fx = np.zeros(m_f + 1)
-    Fy = np.zeros(m_f + 1)
-    for j in range(m_f):
-        Fx[j] = x[2 * N + j]
-        Fy[j] = x[2 * N + m_f + j]
-    for r in range(h.shape[0]):
-        px = Fx[plus[r]] - Fx[minus[r]]
-        py = Fy[plus[r]] - Fy[minus[r]]
-        if kind[r] == 0:
-            px += Zx[sample[r]]
-            py += Zy[sample[r]]
-        g[r] = nrm[r, 0] * px + nrm[r, 1] * py - h[r]
-
-
 class FreeSolve(NamedTuple):
     """The kernel's answer: ``code`` (OPTIMAL, NEGATIVE, INFEASIBLE, SINGULAR); x and
     the multipliers of W (None when SINGULAR); z (m,) and the objective when OPTIMAL.
@@ -360,11 +379,12 @@ class FreeSolve(NamedTuple):
     obj: float = float("nan")
 
 
-@lru_cache(maxsize=256)
-def _steps_array(step_foot: tuple[int, ...]) -> np.ndarray:
-    """``step_foot`` as the int64 array the kernel reads (shared: never written)."""
-    a = np.array(step_foot, dtype=np.int64)
-    a.setflags(write=False)
+@lru_cache(maxsize=512)
+def _steps_array(step_foot: tuple[int, ...], writable: bool) -> np.ndarray:
+    """``step_foot`` as the int64 array the kernel reads, writable or not as the layout's
+    other integer arrays (one signature of the kernel each); shared, never written."""
+    a = np.array(step_foot, dtype=np.int64).reshape(len(step_foot))
+    a.setflags(write=writable)
     return a
 
 
@@ -391,9 +411,13 @@ def solve_free_working_set(
         W = np.asarray(W, dtype=np.intp).reshape(-1)
     d = qp.precomputed
     lay = qp.layout
+    kind, foot, sample = lay.row_kind, lay.row_foot, lay.row_sample
+    ro = not kind.flags.writeable
+    if ro == foot.flags.writeable or ro == sample.flags.writeable:  # a mix: all read-only
+        kind, foot, sample, ro = _read_only(kind), _read_only(foot), _read_only(sample), True
     code, x, lam, z, obj = _free_first(
-        qp.q, qp.h, d.Hb_inv, d.ZD, d.QZ, d.FD, d.ZF, d.FF, d.pred.Pzu, lay.row_kind,
-        lay.row_foot, lay.row_sample, lay.row_normal, _steps_array(lay.step_foot),
+        qp.q, qp.h, d.Hb_inv, d.ZD, d.QZ, d.FD, d.ZF, d.FF, d.pred.Pzu, kind,
+        foot, sample, lay.row_normal, _steps_array(lay.step_foot, not ro),
         qp.geometry.prev_array, W, feas_tol, dual_tol, threshold(dep_tol), check, refine,
     )  # fmt: skip
     if code == SINGULAR:
@@ -403,3 +427,10 @@ def solve_free_working_set(
     if code != OPTIMAL:
         return FreeSolve(code, x, lam)
     return FreeSolve(OPTIMAL, x, lam, z, obj)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (the kernel's read-only signature)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
