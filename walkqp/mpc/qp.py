@@ -25,6 +25,22 @@ import numpy as np
 
 from walkqp.mpc.lazy import DenseField, built_state
 
+#: the step ids of free-step layouts as arrays, by tuple (bounded: a walk has a handful)
+_STEP_IDS: dict[tuple[int, ...], np.ndarray] = {}
+_STEP_IDS_MAX = 4096
+
+
+def _step_ids(steps: tuple[int, ...]) -> np.ndarray:
+    """``steps`` as a read-only int64 array, one per tuple value (windows share them)."""
+    a = _STEP_IDS.get(steps)
+    if a is None:
+        a = np.array(steps, dtype=np.int64).reshape(len(steps))
+        a.flags.writeable = False
+        if len(_STEP_IDS) >= _STEP_IDS_MAX:
+            _STEP_IDS.clear()
+        _STEP_IDS[steps] = a
+    return a
+
 
 @dataclass(frozen=True)
 class WindowLayout:
@@ -76,6 +92,9 @@ class WindowLayout:
         First row of each sample (derived).
     polygon_span : dict
         Polygon id -> (first sample, last sample), in time order (derived).
+    step_ids : (m_f,) int64 array or None
+        Free footsteps: ``step_foot`` as a read-only array, for compiled readers
+        (derived; None for a predefined plan).
     """
 
     intervals: np.ndarray
@@ -94,6 +113,7 @@ class WindowLayout:
     placed: np.ndarray | None = field(default=None, repr=False, compare=False)
     row_offsets: np.ndarray = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
     polygon_span: dict[int, tuple[int, int]] = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
+    step_ids: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # derived once at build time: first row of each sample, and the first and
@@ -110,6 +130,9 @@ class WindowLayout:
             for k, p in enumerate(poly):
                 span[p] = (span[p][0], k) if p in span else (k, k)
             object.__setattr__(self, "polygon_span", span)
+        if self.row_kind is not None:
+            # free footsteps: the step ids as an array for the compiled hot start
+            object.__setattr__(self, "step_ids", _step_ids(self.step_foot))
 
     @property
     def n_samples(self) -> int:
