@@ -84,9 +84,11 @@ triangular Pzu, ``(Pzu^-1)[j:, j:] = (Pzu[j:, j:])^-1``.
 from __future__ import annotations
 
 import bisect
+import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from walkqp.mpc.freesteps import Foot, rotation
 from walkqp.mpc.gait import GeometryTable, geometry_table
@@ -439,6 +441,186 @@ def _mirrored(normal: np.ndarray, yaw_from: float, yaw_to: float) -> np.ndarray:
     return rotation(yaw_to) @ np.array([local[0], -local[1]])
 
 
+#: verdicts of :func:`_slide_free`: the guess is complete; a new step entered the
+#: preview (the Python rules of :func:`_new_step_rows` follow); the samples may call
+#: for the outer side rule (call again with the phases' verdict and the side); a working
+#: row is out of range, or a window has no samples
+_DONE, _NEW_STEPS, _NEED_OUTER, _OUT_OF_RANGE = 0, 1, 2, 3
+#: ``outer`` of :func:`_slide_free`: not yet known; the rule holds (the side given); not
+_OUTER_UNKNOWN, _OUTER_HOLDS, _OUTER_NOT = 0, 1, 2
+
+
+@njit(cache=True, nogil=True)
+def _first_of(poly, k):  # noqa: ANN001, ANN202
+    """The first sample of the polygon of sample k (``polygon_span[poly[k]][0]``)."""
+    p = poly[k]
+    j = 0
+    while poly[j] != p:
+        j += 1
+    return j
+
+
+@njit(cache=True, nogil=True)
+def _slide_free(
+    ws,
+    p_kind,
+    p_sample,
+    p_foot,
+    p_edge,
+    p_poly,
+    p_offsets,
+    p_times,
+    p_steps,
+    n_foot,
+    n_poly,
+    n_offsets,
+    n_per_sample,
+    n_times,
+    n_steps,
+    n_normal,
+    outer,
+    out_x,
+    out_y,
+):
+    """The compiled part of :func:`guess_free_steps`: (verdict, rows, irregular row).
+
+    ``p_*`` the previous window's layout arrays, ``n_*`` the new window's
+    (``*_steps`` its ``step_ids``); ``outer`` says whether the irregular outer side
+    rule holds (``_OUTER_HOLDS``: ``(out_x, out_y)`` is the outer side of the foot of
+    the new last sample), as far as the sample phases (strings) go, which the kernel
+    does not read.  The rules of the previous working set's rows (kinematic, end of
+    the window, o1) and the irregular outer side, as in the Python rules they
+    replace.  ``_DONE``: rows is the guess, sorted and unique; ``_NEW_STEPS``: rows
+    are those of the working set's rows in their order (duplicates kept) and the
+    irregular row (-1 for none) is apart, for :func:`_new_step_rows`;
+    ``_NEED_OUTER``: ``outer`` is ``_OUTER_UNKNOWN`` and the samples (the last
+    support as long as the double support before it) call for the rule: k0, the
+    first sample of the last polygon, in the third place (the caller reads the
+    phases, in one window in about forty); ``_OUT_OF_RANGE``: the offending index
+    in the third place (0 with no rows: a window without samples).
+    """
+    m = p_kind.shape[0]
+    n_ws = ws.shape[0]
+    N_prev, N_new = p_poly.shape[0], n_poly.shape[0]
+    rows = np.empty(n_ws + 1, dtype=np.int64)
+    if N_prev == 0 or N_new == 0:
+        return _OUT_OF_RANGE, rows[:0].copy(), 0
+    at_last = 0
+    for i in range(n_ws):
+        r = ws[i]
+        if r < -m or r >= m:
+            return _OUT_OF_RANGE, rows[:0].copy(), r
+        if r < 0:
+            r += m
+        if p_kind[r] == _ROW_ZMP and p_sample[r] == N_prev - 1:
+            at_last += 1
+    seen_before = _first_of(p_poly, N_prev - 1) < N_prev - 1
+    # the kinematic rows of each step of the new window: contiguous, step by step
+    n_st = n_steps.shape[0]
+    m_z = n_offsets[N_new - 1] + n_per_sample[N_new - 1]
+    st_start = np.empty(n_st, dtype=np.int64)
+    st_count = np.empty(n_st, dtype=np.int64)
+    s0 = m_z
+    for j in range(n_st):
+        c = 0
+        for r in range(m_z, n_foot.shape[0]):
+            if n_foot[r] == n_steps[j]:
+                c += 1
+        st_start[j] = s0
+        st_count[j] = c
+        s0 += c
+    last_new = n_foot[n_offsets[N_new - 1]]
+    n = 0
+    for i in range(n_ws):
+        r = ws[i]
+        if r < 0:
+            r += m
+        foot, edge = p_foot[r], p_edge[r]
+        if p_kind[r] == _ROW_STEP:  # (f, e) while f is a variable
+            j = n_st - 1
+            while j >= 0 and n_steps[j] != foot:
+                j -= 1
+            if j >= 0 and edge < st_count[j]:
+                rows[n] = st_start[j] + edge
+                n += 1
+            continue
+        k = p_sample[r]
+        kp_foot = p_foot[p_offsets[k]]
+        if (
+            k == N_prev - 1
+            and at_last == 1
+            and seen_before
+            and p_poly[k] == n_poly[N_new - 1]
+            and kp_foot == last_new
+        ):
+            kn = N_new - 1  # a lone row on the last sample follows the end of the window
+        else:
+            t = p_times[k]  # o1: the sample at the same time (bisect_left, then the match)
+            lo, hi = 0, N_new
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if n_times[mid] < t - _TOL_T:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if not (lo < N_new and abs(n_times[lo] - t) < _TOL_T):
+                continue
+            kn = lo
+            if not (p_poly[k] == n_poly[kn] and kp_foot == n_foot[n_offsets[kn]]):
+                continue
+        if edge < n_per_sample[kn] and n_foot[n_offsets[kn]] == foot:
+            rows[n] = n_offsets[kn] + edge
+            n += 1
+    # irregular: the outer side of a single support at the end of the preview that has
+    # lasted as long as the double support before it
+    irregular = -1
+    k0 = _first_of(n_poly, N_new - 1)
+    if last_new >= 0 and k0 > 0 and outer != _OUTER_NOT:
+        d0 = _first_of(n_poly, k0 - 1)
+        c = n_per_sample[N_new - 1]
+        if N_new - k0 == k0 - d0 and d0 > 0 and c > 0:
+            if outer == _OUTER_UNKNOWN:
+                return _NEED_OUTER, rows[:0].copy(), k0
+            s = n_offsets[N_new - 1]
+            best, j = n_normal[s, 0] * out_x + n_normal[s, 1] * out_y, 0
+            for e in range(1, c):  # np.argmax: the first maximum, or the first NaN
+                if np.isnan(best):
+                    break
+                v = n_normal[s + e, 0] * out_x + n_normal[s + e, 1] * out_y
+                if np.isnan(v) or v > best:
+                    best, j = v, e
+            if best > 1.0 - 1e-6:
+                irregular = s + j
+    new_step = False
+    if p_steps.shape[0] > 0:
+        for j in range(n_st):
+            known = False
+            for i in range(p_steps.shape[0]):
+                if p_steps[i] == n_steps[j]:
+                    known = True
+            if not known:
+                new_step = True
+    if new_step:
+        return _NEW_STEPS, rows[:n].copy(), irregular
+    if irregular >= 0:
+        rows[n] = irregular
+        n += 1
+    # sorted and unique (a handful of rows: insertion sort)
+    for i in range(1, n):
+        v = rows[i]
+        j = i - 1
+        while j >= 0 and rows[j] > v:
+            rows[j + 1] = rows[j]
+            j -= 1
+        rows[j + 1] = v
+    u = 0
+    for i in range(n):
+        if u == 0 or rows[i] != rows[u - 1]:
+            rows[u] = rows[i]
+            u += 1
+    return _DONE, rows[:u].copy(), irregular
+
+
 def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> np.ndarray:
     """The sliding guess (III-C) for a free-footstep window ``new`` from ``prev``'s working set.
 
@@ -457,13 +639,65 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
       edge of that step's last sample, on the new last sample;
     - a single support that appears at the end of the preview on a foot already in it
       (after its double support) gets its outer side active on the last sample.
+
+    Compiled (:func:`_slide_free`, numba, on the layouts' arrays): the rules of the
+    working set's rows (kinematic, end of the preview, o1) and the last rule, the
+    outer side, whose phase test (strings) is read here when the samples call for
+    it, with a second call of the kernel (a window in about forty); the guess is
+    sorted and made unique there.  Only when a new step entered the preview (a window
+    in about forty too) does o3 for steps run in Python (:func:`_new_step_rows`) on
+    the compiled rows.  The rows are those of the Python rules this replaced
+    (``tests/test_guess_free_fast.py`` compares them on every window pair of the free
+    scenarios).
+    """
+    pl, nl = prev.layout, new.layout
+    ws = working_set
+    if type(ws) is not np.ndarray or ws.dtype != np.intp:
+        ws = np.asarray(ws, dtype=np.intp)
+    args = (
+        ws, pl.row_kind, pl.row_sample, pl.row_foot, pl.row_edge, pl.sample_polygon,
+        pl.row_offsets, pl.sample_times, pl.step_ids, nl.row_foot, nl.sample_polygon,
+        nl.row_offsets, nl.rows_per_sample, nl.sample_times, nl.step_ids, nl.row_normal,
+    )  # fmt: skip
+    verdict, rows, irregular = _slide_free(*args, _OUTER_UNKNOWN, 0.0, 0.0)
+    if verdict == _NEED_OUTER:
+        phase, k0 = nl.sample_phase, irregular
+        if phase[-1] != "double" and phase[k0 - 1] == "double":
+            # lateral(last_foot, inner=False): R(yaw) @ [0, side]
+            plan, foot = new.geometry, nl.row_foot.item(nl.row_offsets.item(-1))
+            side = 1.0 if plan.side[foot] == "left" else -1.0
+            c, s = math.cos(plan.yaw(foot)), math.sin(plan.yaw(foot))
+            lat = (c * 0.0 + -s * side, s * 0.0 + c * side)
+            verdict, rows, irregular = _slide_free(*args, _OUTER_HOLDS, *lat)
+        else:
+            verdict, rows, irregular = _slide_free(*args, _OUTER_NOT, 0.0, 0.0)
+    if verdict == _DONE:
+        return rows
+    if verdict == _OUT_OF_RANGE:
+        if pl.sample_polygon.shape[0] == 0 or nl.sample_polygon.shape[0] == 0:
+            raise IndexError("a window with no samples")
+        raise IndexError(
+            f"index {irregular} is out of bounds for axis 0 with size {pl.row_kind.shape[0]}"
+        )
+    out = _new_step_rows(prev, ws, new, rows.tolist())
+    if irregular >= 0:
+        out.append(irregular)
+    return _rows(out)
+
+
+def _new_step_rows(prev: WindowQP, ws: np.ndarray, new: WindowQP, out: list[int]) -> list[int]:
+    """o3 for steps (:func:`guess_free_steps`) on ``out``, the rows of ``ws``'s rules.
+
+    A step of ``new`` that ``prev`` had not (with ``prev`` having steps): the mirrored
+    kinematic edges of ``prev``'s last step g; when g's last sample had a ZMP row
+    of ``ws`` and the new last sample is the new step's, those rows slid by time
+    are dropped and the inner sides (g's at that sample, the new foot's at the
+    last sample) are guessed.  Returns the new list.
     """
     pl, nl = prev.layout, new.layout
     plan = new.geometry
-    ws = np.asarray(working_set, dtype=np.intp)
     N_prev, N_new = pl.n_samples, nl.n_samples
     look = _FreeRows(nl)
-    out: list[int] = []
 
     def by_normal(candidates: list[int], normal: np.ndarray) -> None:
         if candidates:
@@ -476,80 +710,35 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
         s = look.offsets[k]
         return list(range(s, s + look.per_sample[k]))
 
-    def same_polygon(kp: int, kn: int) -> bool:
-        return pl.sample_polygon.item(kp) == nl.sample_polygon.item(kn) and pl.row_foot.item(
-            pl.row_offsets.item(kp)
-        ) == nl.row_foot.item(look.offsets[kn])
+    def lateral(foot: int, inner: bool) -> np.ndarray:
+        side = 1.0 if plan.side[foot] == "left" else -1.0
+        return rotation(plan.yaw(foot)) @ np.array([0.0, -side if inner else side])
 
     wsl = ws.tolist()
     kind_ws = pl.row_kind[ws].tolist()
     sample_ws = pl.row_sample[ws].tolist()
     foot_ws = pl.row_foot[ws].tolist()
-    edge_ws = pl.row_edge[ws].tolist()
     zmp_i = [i for i, kd in enumerate(kind_ws) if kd == _ROW_ZMP]
-    at_last = sum(1 for i in zmp_i if sample_ws[i] == N_prev - 1)
-    last_poly_prev = pl.sample_polygon.item(N_prev - 1)
-    # a sample before the last on the last polygon (polygon_span: its first sample)
-    seen_before = pl.polygon_span[last_poly_prev][0] < N_prev - 1
     new_steps = [f for f in nl.step_foot if f not in pl.step_foot]
-    for i in range(len(wsl)):
-        foot, edge = foot_ws[i], edge_ws[i]
-        if kind_ws[i] == _ROW_STEP:
-            rn = look.step(foot, edge)
-            if rn is not None:
-                out.append(rn)
-            continue
-        k = sample_ws[i]
-        if k == N_prev - 1 and at_last == 1 and seen_before and same_polygon(k, N_new - 1):
-            rn = look.zmp(N_new - 1, foot, edge)  # follows the end of the window
-            if rn is not None:
-                out.append(rn)
-            continue
-        kn = look.sample_at(pl.sample_times.item(k))
-        if kn is None or not same_polygon(k, kn):
-            continue
-        rn = look.zmp(kn, foot, edge)
-        if rn is not None:
-            out.append(rn)
     last_foot = nl.row_foot.item(look.offsets[N_new - 1])
-
-    def lateral(foot: int, inner: bool) -> np.ndarray:
-        side = 1.0 if plan.side[foot] == "left" else -1.0
-        return rotation(plan.yaw(foot)) @ np.array([0.0, -side if inner else side])
-
-    if new_steps and pl.step_foot:
-        g = pl.step_foot[-1]
-        pressed = [wsl[i] for i in zmp_i if sample_ws[i] == N_prev - 1 and foot_ws[i] == g]
-        for f in new_steps:
-            rows_f = look.step_rows(f)
-            yg, yf = plan.yaw(plan.prev_of[g]), plan.yaw(plan.prev_of[f])
-            for i, r in enumerate(wsl):
-                if kind_ws[i] == _ROW_STEP and foot_ws[i] == g:
-                    by_normal(rows_f, _mirrored(pl.row_normal[r], yg, yf))
-        if pressed and last_foot in new_steps:
-            # the previous step turns its inner side to the new one, which is pressed
-            # on its inner side at its first sample
-            kn = look.sample_at(pl.sample_times.item(N_prev - 1))
-            slid = {look.zmp(kn, g, pl.row_edge.item(r)) for r in pressed}
-            out = [r for r in out if r not in slid]
-            if kn is not None and nl.row_foot.item(look.offsets[kn]) == g:
-                by_normal(sample_rows(kn), lateral(g, inner=True))
-            by_normal(sample_rows(N_new - 1), lateral(last_foot, inner=True))
-    # irregular (tuned on alpha = 10, beta = 2, as the paper's o3 companion): a single
-    # support at the end of the preview that has lasted as long as the double support
-    # before it is pressed on its outer side at the last sample
-    # the first sample of the last polygon, and of the one before (sample polygons increase)
-    k0 = nl.polygon_span[nl.sample_polygon.item(N_new - 1)][0]
-    if (
-        last_foot >= 0
-        and nl.sample_phase[N_new - 1] != "double"
-        and k0 > 0
-        and nl.sample_phase[k0 - 1] == "double"
-    ):
-        d0 = nl.polygon_span[nl.sample_polygon.item(k0 - 1)][0]
-        if N_new - k0 == k0 - d0 and d0 > 0:
-            by_normal(sample_rows(N_new - 1), lateral(last_foot, inner=False))
-    return _rows(out)
+    g = pl.step_foot[-1]
+    pressed = [wsl[i] for i in zmp_i if sample_ws[i] == N_prev - 1 and foot_ws[i] == g]
+    for f in new_steps:
+        rows_f = look.step_rows(f)
+        yg, yf = plan.yaw(plan.prev_of[g]), plan.yaw(plan.prev_of[f])
+        for i, r in enumerate(wsl):
+            if kind_ws[i] == _ROW_STEP and foot_ws[i] == g:
+                by_normal(rows_f, _mirrored(pl.row_normal[r], yg, yf))
+    if pressed and last_foot in new_steps:
+        # the previous step turns its inner side to the new one, which is pressed
+        # on its inner side at its first sample
+        kn = look.sample_at(pl.sample_times.item(N_prev - 1))
+        slid = {look.zmp(kn, g, pl.row_edge.item(r)) for r in pressed}
+        out = [r for r in out if r not in slid]
+        if kn is not None and nl.row_foot.item(look.offsets[kn]) == g:
+            by_normal(sample_rows(kn), lateral(g, inner=True))
+        by_normal(sample_rows(N_new - 1), lateral(last_foot, inner=True))
+    return out
 
 
 def free_feasible_point(
