@@ -88,7 +88,7 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from walkqp.mpc.freesteps import Foot, rotation
 from walkqp.mpc.gait import GeometryTable, geometry_table
@@ -460,7 +460,24 @@ def _first_of(poly, k):  # noqa: ANN001, ANN202
     return j
 
 
-@njit(cache=True, nogil=True)
+def _slide_free_signatures() -> list:
+    """The two signatures of :func:`_slide_free`: its arrays all writable (windows after a
+    pipe), all read-only (the shared rows of windows built in this process).  Compiled
+    (or loaded from numba's cache) at import, never in a timed solve; a window with
+    some arrays read-only takes the second (a safe conversion, no new compilation)."""
+    out = []
+    for ro in (False, True):
+        i1 = types.Array(types.int64, 1, "C", readonly=ro)
+        f1 = types.Array(types.float64, 1, "C", readonly=ro)
+        f2 = types.Array(types.float64, 2, "C", readonly=ro)
+        ret = types.Tuple((types.int64, types.Array(types.int64, 1, "C"), types.int64))
+        prev_args = (i1, i1, i1, i1, i1, i1, i1, f1, i1)  # ws, kind .. offsets, times, steps
+        new_args = (i1, i1, i1, i1, f1, i1, f2)  # foot .. per_sample, times, steps, normals
+        out.append(ret(*prev_args, *new_args, types.int64, types.float64, types.float64))
+    return out
+
+
+@njit(_slide_free_signatures(), cache=True, nogil=True)
 def _slide_free(
     ws,
     p_kind,
@@ -652,8 +669,8 @@ def guess_free_steps(prev: WindowQP, working_set: np.ndarray, new: WindowQP) -> 
     """
     pl, nl = prev.layout, new.layout
     ws = working_set
-    if type(ws) is not np.ndarray or ws.dtype != np.intp:
-        ws = np.asarray(ws, dtype=np.intp)
+    if type(ws) is not np.ndarray or ws.dtype != np.intp or not ws.flags.c_contiguous:
+        ws = np.ascontiguousarray(ws, dtype=np.intp)
     args = (
         ws, pl.row_kind, pl.row_sample, pl.row_foot, pl.row_edge, pl.sample_polygon,
         pl.row_offsets, pl.sample_times, pl.step_ids, nl.row_foot, nl.sample_polygon,
