@@ -396,8 +396,8 @@ class _FreeRows:
     """Row lookups in a free-step layout: (sample, foot, edge) and (step, edge) -> row.
 
     Reads the layout's arrays through Python lists of the few entries it needs
-    (the guess looks up a handful of rows: numpy's per-element indexing would
-    cost more than the lookups)."""
+    (o3 for a new step, :func:`_new_step_rows`, looks up a handful of rows: numpy's
+    per-element indexing would cost more than the lookups)."""
 
     def __init__(self, lay: Any) -> None:
         self.lay = lay
@@ -452,7 +452,9 @@ _OUTER_UNKNOWN, _OUTER_HOLDS, _OUTER_NOT = 0, 1, 2
 
 @njit(cache=True, nogil=True)
 def _first_of(poly, k):  # noqa: ANN001, ANN202
-    """The first sample of the polygon of sample k (``polygon_span[poly[k]][0]``)."""
+    """The first sample of the polygon of sample k: ``polygon_span[poly[k]][0]``, the span
+    being derived from ``sample_polygon`` (:class:`walkqp.mpc.qp.WindowLayout`, and the
+    free-step builder's pattern)."""
     p = poly[k]
     j = 0
     while poly[j] != p:
@@ -515,6 +517,11 @@ def _slide_free(
     first sample of the last polygon, in the third place (the caller reads the
     phases, in one window in about forty); ``_OUT_OF_RANGE``: the offending index
     in the third place (0 with no rows: a window without samples).
+
+    The outer side's dots ``n . v`` are ``n_x v_x + n_y v_y``, where numpy's ``@``
+    (BLAS) may fuse a multiply-add: they can differ in the last bit, which could
+    change the row only at a tie of two edges or a dot within a bit of ``1 - 1e-6``
+    (with yaw 0, ``v = (0, +-1)``, they are exact).
     """
     m = p_kind.shape[0]
     n_ws = ws.shape[0]
