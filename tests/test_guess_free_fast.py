@@ -13,6 +13,7 @@ reference counts its branches and the test asserts each ran.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import tomllib
 from collections import Counter
 from typing import Any
@@ -260,3 +261,31 @@ def test_guess_free_steps_takes_lists_and_rejects_rows_out_of_range(rollouts):
     )
     with pytest.raises(IndexError):
         guess_free_steps(prev.qp, np.array([prev.qp.n_ineq]), new.qp)
+
+
+def test_outer_side_rule_reads_the_phases(rollouts):
+    """Where the samples call for the outer side rule, the phases decide it: with the last
+    sample or the one before its polygon relabelled, the rule (and its second kernel
+    call) gives way in both functions alike."""
+    ws = rollouts("free-steps").windows
+    fired = 0
+    for i in range(1, len(ws)):
+        prev, new = ws[i - 1], ws[i]
+        seen: Counter = Counter()
+        ref = _reference_guess(prev.qp, prev.active, new.qp, seen)
+        if not seen["irregular"]:
+            continue
+        fired += 1
+        lay = new.qp.layout
+        k0 = lay.polygon_span[lay.sample_polygon.item(-1)][0]
+        for k, label in ((k0 - 1, "left"), (lay.n_samples - 1, "double")):
+            phase = list(lay.sample_phase)
+            phase[k] = label
+            qp = dataclasses.replace(
+                new.qp, layout=dataclasses.replace(lay, sample_phase=tuple(phase))
+            )
+            seen = Counter()
+            ref = _reference_guess(prev.qp, prev.active, qp, seen)
+            assert not seen["irregular"]
+            assert np.array_equal(guess_free_steps(prev.qp, prev.active, qp), ref)
+    assert fired > 0
