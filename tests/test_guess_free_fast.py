@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from walkqp.mpc.closedloop import rollout
-from walkqp.mpc.freesteps import rotation
+from walkqp.mpc.footplan import rotation
 from walkqp.mpc.qp import WindowQP
 from walkqp.mpc.scenario import SCENARIO_DIR, parse_scenario
 from walkqp.solver.hotstart import guess_free_steps

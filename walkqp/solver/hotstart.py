@@ -90,7 +90,7 @@ from typing import Any
 import numpy as np
 from numba import njit, types
 
-from walkqp.mpc.freesteps import Foot, rotation
+from walkqp.mpc.footplan import Foot, rotation
 from walkqp.mpc.gait import GeometryTable, geometry_table
 
 __all__ = [
@@ -849,6 +849,6 @@ def free_feasible_point(
 
 
 def _as_foot(i: int, placed: dict, plan: Any) -> Foot:
-    """A foot of a window's ``placed`` table as a :class:`walkqp.mpc.freesteps.Foot`."""
+    """A foot of a window's ``placed`` table as a :class:`walkqp.mpc.footplan.Foot`."""
     pos, yaw = placed[i]
     return Foot(i, plan.side[i], float(pos[0]), float(pos[1]), yaw)
