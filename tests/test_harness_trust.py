@@ -144,6 +144,49 @@ def test_the_harness_clock_overwrites_the_adapter_and_drives_the_repeat_budget()
     assert crash.solve_s == crash.harness_s
 
 
+def test_only_walkqp_reference_variants_prepare_outside_the_clock():
+    """``prepare`` runs outside the repeats' clock (solve_repeats): no backend adapter
+    but walkqp's may define it, and there only the reference variants do work in it."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    import walkqp.backends as pkg
+    from walkqp.backends.walkqp import HomegrownAdapter
+
+    found = []
+    for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+        try:
+            mod = importlib.import_module(info.name)
+        except ImportError:  # an optional solver that is not installed
+            continue
+        for _, cls in inspect.getmembers(mod, inspect.isclass):
+            if cls.__module__ == mod.__name__ and hasattr(cls, "solve") and hasattr(cls, "prepare"):
+                found.append(cls)
+    assert found == [HomegrownAdapter]
+    guess = HomegrownAdapter("guess", {})
+    guess._oracle_set = None  # a controller variant never looks the answer up
+    guess.prepare(None)
+
+
+def test_the_oracle_reference_solve_is_outside_the_repeats_and_recorded():
+    """walkqp oracle on a free-step window: the true active set (a quadprog solve of a
+    few ms) is found once, outside the repeats' clock, so the 2 ms budget buys the five
+    repeats a 0.1 ms solve is owed; the time it took is in each outcome's info."""
+    from walkqp.backends.walkqp import make_adapter
+    from walkqp.mpc.closedloop import rollout
+    from walkqp.mpc.scenario import load_scenario
+
+    ro = rollout(load_scenario(ROOT / "scenarios" / "free-steps.toml"))
+    qp = ro.windows[120].qp
+    ad = make_adapter("oracle", {})
+    outs = solve_repeats(ad, qp, None, None, 5, 0.002)
+    assert all(o.found for o in outs) and len(outs) == 5
+    prep = outs[0].info["prepare_s"]
+    assert prep > max(o.harness_s for o in outs)  # the reference solve is not in any repeat
+    assert all(o.info["prepare_s"] == prep for o in outs)
+
+
 def test_a_lying_adapter_fails_the_time_limit_and_is_flagged(tmp_path, monkeypatch, capsys):
     """The issue's case: a correct answer after 0.3 s, reported as a 10 us solve."""
     monkeypatch.syspath_prepend(str(HERE))

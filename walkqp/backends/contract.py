@@ -178,7 +178,12 @@ class SolveOutcome:
 
 @runtime_checkable
 class Adapter(Protocol):
-    """What the runner needs from a backend adapter (see the module docstring)."""
+    """What the runner needs from a backend adapter (see the module docstring).
+
+    A reference entry (told the answer: walkqp's ``oracle`` and ``floor``) may also
+    define ``prepare(qp)``, run once per window outside the repeats' clock
+    (:func:`walkqp.backends.harness.solve_repeats`); a solver adapter must not.
+    """
 
     backend: str
     variant: str

@@ -158,17 +158,46 @@ def solve_repeats(
     Repeating stops after a failed solve, or once the repeats' :func:`limit_time`
     add up to more than ``budget`` seconds: a slow solve is not repeated, and
     an adapter under-reporting its time cannot buy itself more repeats.
+
+    A *reference entry* (one that is told the answer, not a controller: walkqp's
+    ``oracle`` and ``floor`` variants solve on the true active set, found by a
+    quadprog solve) may define ``prepare(qp)``: the harness calls it once before
+    the repeats, outside their clock, times it itself and records it in each
+    outcome's ``info["prepare_s"]``.  Otherwise that reference solve (about 2 ms
+    on a free-step window) would land in the first repeat's ``harness_s`` and use
+    up the repeat budget, leaving the entry one cold solve where the others get
+    five.  Only walkqp's adapter defines it (``tests/test_harness_trust.py``
+    checks every backend), so no solver can move its work out of the clock.
     """
     outs: list[SolveOutcome] = []
     spent = 0.0
+    prepare_s = _prepare(adapter, qp)
     for _ in range(max(1, int(repeats))):
         out = timed_solve(adapter, qp, previous, previous_qp, catch)
+        if prepare_s is not None:
+            out.info["prepare_s"] = prepare_s
         outs.append(out)
         t = limit_time(out)
         spent += t if math.isfinite(t) else 0.0
         if not out.found or spent > budget:
             break
     return outs
+
+
+def _prepare(adapter: Any, qp: WindowQP) -> float | None:
+    """``adapter.prepare(qp)`` timed by the harness (s), None when the adapter has none.
+
+    An exception is not recorded here: the solve that follows meets the same
+    problem and becomes a failed row with its reason."""
+    prepare = getattr(adapter, "prepare", None)
+    if prepare is None:
+        return None
+    t0 = time.perf_counter_ns()
+    try:
+        prepare(qp)
+    except Exception:  # noqa: BLE001 - the solve records the failure
+        pass
+    return (time.perf_counter_ns() - t0) * 1e-9
 
 
 def busy_time(out: Any) -> float:

@@ -189,6 +189,15 @@ class HomegrownAdapter:
             return qp.G
         return SampledRows(st.Pzu, st.row_sample, st.normals)
 
+    def prepare(self, qp: WindowQP) -> None:
+        """What the reference variants know before they solve: ``oracle`` and ``floor``
+        find the window's true active set (a quadprog solve, :meth:`_oracle_set`),
+        which the harness runs outside the repeats' clock
+        (:func:`walkqp.backends.harness.solve_repeats`).  Nothing for the other
+        variants, which are controllers."""
+        if self.variant in ("oracle", "floor"):
+            self._oracle_set(qp)
+
     def _oracle_set(self, qp: WindowQP) -> np.ndarray:
         key = id(qp)
         if key not in self._oracle:
