@@ -307,6 +307,9 @@ def test_kernel_takes_windows_from_a_pipe_and_from_this_process(reference):
     act = np.sort(np.asarray(w.active, dtype=np.intp))
     answers = [solve_free_working_set(q, act) for q in (qp, piped, mixed)]
     assert len(_free_first.overloads) == before == 2
+    # a strided or list working set is made contiguous, not refused by the signatures
+    answers.append(solve_free_working_set(qp, np.repeat(act, 2)[::2]))
+    answers.append(solve_free_working_set(qp, act.tolist()))
     for a in answers:
         assert a.code == OPTIMAL
         assert np.array_equal(a.x, answers[0].x) and np.array_equal(a.lam, answers[0].lam)

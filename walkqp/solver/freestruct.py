@@ -407,8 +407,8 @@ def solve_free_working_set(
     dependent (SINGULAR); an index outside [0, m) raises ValueError.
     """
     W = working_set
-    if not (type(W) is np.ndarray and W.dtype == np.intp and W.ndim == 1):
-        W = np.asarray(W, dtype=np.intp).reshape(-1)
+    if not (type(W) is np.ndarray and W.dtype == np.intp and W.ndim == 1 and W.flags.c_contiguous):
+        W = np.ascontiguousarray(W, dtype=np.intp).reshape(-1)
     d = qp.precomputed
     lay = qp.layout
     kind, foot, sample = lay.row_kind, lay.row_foot, lay.row_sample
