@@ -393,8 +393,9 @@ class HomegrownAdapter:
         guess with the step rows).  Its first subproblem runs in the window's row
         structure (:func:`walkqp.solver.freestruct.solve_free_working_set`: the
         Schur complement ``C P^-1 C'`` and ``P^-1 C'`` from per-sequence tables of
-        one axis, O(1) an entry and O(N) a row, every row checked through ``Pzu``; the dense G is never read, so a window built with
-        ``lazy_G`` never forms it), with the tolerances of :func:`first_iteration`;
+        one axis, O(1) an entry and O(N) a row, every row checked through ``Pzu``;
+        the dense G is never read, so a window built with ``lazy_G`` never forms
+        it), with the tolerances of :func:`first_iteration`;
         when it is optimal the answer is final (one iteration, no change), refined
         once on the same factor.  Otherwise the dense method runs from the guess
         (:meth:`_free_dense`: :func:`first_iteration` on the dense G with the
