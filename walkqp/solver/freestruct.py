@@ -48,7 +48,6 @@ r`` with the same factor, ``x += P^-1 C' delta``, ``lambda -= delta``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -192,8 +191,9 @@ def _rows(x, h, Pzu, kind, sample, nrm, plus, minus, N, m_f, g):  # noqa: ANN001
 
 
 #: the kernel's two signatures (:func:`walkqp.solver.compiled.signatures`): the layout's
-#: integer arrays (row kind, foot, sample, the steps) all writable (after a pipe) or all
-#: read-only (built in this process); compiled or loaded from numba's cache at import,
+#: integer arrays (row kind, foot, sample, ``step_ids``) all writable (after a pipe) or
+#: all read-only (built in this process; a mix takes this one by numba's safe conversion,
+#: as the guess's ``_slide_free``); compiled or loaded from numba's cache at import,
 #: never in a timed solve
 _FREE_SIGNATURES = signatures(
     types.Tuple((types.int64, F1, F1, F1, types.float64)),
@@ -379,15 +379,6 @@ class FreeSolve(NamedTuple):
     obj: float = float("nan")
 
 
-@lru_cache(maxsize=512)
-def _steps_array(step_foot: tuple[int, ...], writable: bool) -> np.ndarray:
-    """``step_foot`` as the int64 array the kernel reads, writable or not as the layout's
-    other integer arrays (one signature of the kernel each); shared, never written."""
-    a = np.array(step_foot, dtype=np.int64).reshape(len(step_foot))
-    a.setflags(write=writable)
-    return a
-
-
 def solve_free_working_set(
     qp,  # noqa: ANN001 (a WindowQP of walkqp.mpc.freesteps)
     working_set: np.ndarray,
@@ -411,14 +402,10 @@ def solve_free_working_set(
         W = np.ascontiguousarray(W, dtype=np.intp).reshape(-1)
     d = qp.precomputed
     lay = qp.layout
-    kind, foot, sample = lay.row_kind, lay.row_foot, lay.row_sample
-    ro = not kind.flags.writeable
-    if ro == foot.flags.writeable or ro == sample.flags.writeable:  # a mix: all read-only
-        kind, foot, sample, ro = _read_only(kind), _read_only(foot), _read_only(sample), True
     code, x, lam, z, obj = _free_first(
-        qp.q, qp.h, d.Hb_inv, d.ZD, d.QZ, d.FD, d.ZF, d.FF, d.pred.Pzu, kind,
-        foot, sample, lay.row_normal, _steps_array(lay.step_foot, not ro),
-        qp.geometry.prev_array, W, feas_tol, dual_tol, threshold(dep_tol), check, refine,
+        qp.q, qp.h, d.Hb_inv, d.ZD, d.QZ, d.FD, d.ZF, d.FF, d.pred.Pzu, lay.row_kind,
+        lay.row_foot, lay.row_sample, lay.row_normal, lay.step_ids, qp.geometry.prev_array,
+        W, feas_tol, dual_tol, threshold(dep_tol), check, refine,
     )  # fmt: skip
     if code == SINGULAR:
         return FreeSolve(SINGULAR, None, None)
@@ -427,10 +414,3 @@ def solve_free_working_set(
     if code != OPTIMAL:
         return FreeSolve(code, x, lam)
     return FreeSolve(OPTIMAL, x, lam, z, obj)
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    """A read-only view of ``a`` (the kernel's read-only signature)."""
-    v = a.view()
-    v.flags.writeable = False
-    return v
